@@ -42,10 +42,18 @@ PROJECT_ENVS: dict[str, str] = {
 PROJECT_EXPERTS: dict[str, str] = {
     "bucket_loading": "drlr.envs.bucket_loading_expert:BucketLoadingExpert",
     "open_drawer": "drlr.envs.open_drawer_expert:OpenDrawerExpert",
+    "MountainCarContinuous-v0": "drlr.envs.mountain_car_expert:MountainCarExpert",
 }
 
 # Keys of the env config that the factory itself consumes; every other key goes to the task.
-_FACTORY_KEYS = {"name", "max_episode_steps", "num_envs", "success_on_termination", "task_metrics"}
+_FACTORY_KEYS = {
+    "name",
+    "max_episode_steps",
+    "num_envs",
+    "success_on_termination",
+    "task_metrics",
+    "task_defaults",
+}
 
 
 def resolve(target: str) -> Callable[..., Any]:

@@ -1,0 +1,194 @@
+"""Build an algorithm (loss, policies, optimisers) from an ``algo`` config.
+
+An :class:`Algorithm` is everything the trainer needs from a method:
+
+- ``loss``: a TorchRL ``LossModule`` whose forward returns ``loss_*`` entries (and writes the
+  ``td_error`` priority into the batch);
+- ``exploration_policy``: what acts in the collector workers (the SAC actor, the TD3 actor with
+  Gaussian noise, or an action selector that also holds the reference policy and target critic);
+- ``eval_policy``: what acts in evaluation, under deterministic exploration;
+- ``optimizers``: one :class:`OptimizerGroup` per set of loss terms, each stepped every
+  ``interval`` gradient steps (TD3-style delayed actor updates);
+- ``tau``: the target networks' soft-update rate, applied after every gradient step.
+
+``make_algorithm(algo_cfg, obs_dim, action_spec, ...)`` dispatches on ``algo_cfg.name``; the
+registry :data:`ALGORITHMS` maps a name to a builder ``builder(algo_cfg, obs_dim, action_spec, ctx)``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import torch
+from tensordict.nn import TensorDictModuleBase, TensorDictSequential
+from torchrl.data import Bounded
+from torchrl.modules import AdditiveGaussianModule
+from torchrl.objectives import LossModule, SACLoss, TD3Loss, ValueEstimators
+
+from drlr import DrlrError
+from drlr.nets import NetConfig, make_critic, make_deterministic_actor, make_sac_actor
+
+
+@dataclass
+class OptimizerGroup:
+    """An optimiser over some parameters, driven by some loss terms every ``interval`` steps."""
+
+    optimizer: torch.optim.Optimizer
+    loss_keys: Sequence[str]
+    interval: int = 1
+
+    @property
+    def params(self) -> list[torch.Tensor]:
+        return [p for g in self.optimizer.param_groups for p in g["params"]]
+
+
+@dataclass
+class Algorithm:
+    """The parts of a method that the trainer composes (see the module docstring)."""
+
+    name: str
+    loss: LossModule
+    exploration_policy: TensorDictModuleBase
+    eval_policy: TensorDictModuleBase
+    optimizers: dict[str, OptimizerGroup]
+    tau: float
+    extras: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass
+class BuildContext:
+    """Task-dependent inputs of a builder.
+
+    Attributes:
+        task_defaults: the env config's ``task_defaults`` (replay capacity, entropy settings).
+        demo_states: observations of the demo storage ``[N, obs_dim]`` (DRLR's comparison states).
+        reference: the frozen reference policy mu (BC or TD3+BC), or None.
+    """
+
+    task_defaults: Mapping[str, Any] = field(default_factory=dict)
+    demo_states: torch.Tensor | None = None
+    reference: TensorDictModuleBase | None = None
+
+
+Builder = Callable[[Mapping[str, Any], int, Bounded, BuildContext], Algorithm]
+ALGORITHMS: dict[str, Builder] = {}
+
+
+def register_algorithm(name: str) -> Callable[[Builder], Builder]:
+    """Decorator adding a builder to :data:`ALGORITHMS`."""
+
+    def wrap(builder: Builder) -> Builder:
+        ALGORITHMS[name] = builder
+        return builder
+
+    return wrap
+
+
+def make_algorithm(
+    algo_cfg: Mapping[str, Any], obs_dim: int, action_spec: Bounded, ctx: BuildContext | None = None
+) -> Algorithm:
+    """Build the algorithm named by ``algo_cfg["name"]``."""
+    name = algo_cfg["name"]
+    if name not in ALGORITHMS:
+        raise DrlrError(f"unknown algorithm {name!r}: choose one of {sorted(ALGORITHMS)}")
+    return ALGORITHMS[name](algo_cfg, obs_dim, action_spec, ctx or BuildContext())
+
+
+def net_config(cfg: Mapping[str, Any] | None) -> NetConfig:
+    """A :class:`NetConfig` from a yaml mapping (missing keys take the defaults)."""
+    cfg = dict(cfg or {})
+    if "hidden" in cfg:
+        cfg["hidden"] = tuple(cfg["hidden"])
+    return NetConfig(**cfg)
+
+
+def resolve_entropy(algo_cfg: Mapping[str, Any], task_defaults: Mapping[str, Any]) -> tuple[float, bool]:
+    """Initial entropy temperature and whether it is fixed: the algo's value, else the task's, else SAC's."""
+    alpha = algo_cfg.get("alpha_init")
+    fixed = algo_cfg.get("fixed_alpha")
+    alpha = task_defaults.get("alpha_init", 1.0) if alpha is None else alpha
+    fixed = task_defaults.get("fixed_alpha", False) if fixed is None else fixed
+    return float(alpha), bool(fixed)
+
+
+def _adam(params: Any, lr: float) -> torch.optim.Optimizer:
+    return torch.optim.Adam(list(params), lr=lr)
+
+
+def _values(params: Any) -> list[torch.Tensor]:
+    return list(params.flatten_keys().values())
+
+
+def sac_optimizers(loss: SACLoss, algo_cfg: Mapping[str, Any], actor_interval: int = 1) -> dict[str, OptimizerGroup]:
+    """Critic, actor and temperature optimisers of a SAC-family loss (separate learning rates)."""
+    groups = {
+        "critic": OptimizerGroup(_adam(_values(loss.qvalue_network_params), algo_cfg["critic_lr"]), ["loss_qvalue"]),
+        "actor": OptimizerGroup(
+            _adam(_values(loss.actor_network_params), algo_cfg["actor_lr"]), ["loss_actor"], actor_interval
+        ),
+    }
+    if not loss.fixed_alpha:
+        groups["alpha"] = OptimizerGroup(_adam([loss.log_alpha], algo_cfg["alpha_lr"]), ["loss_alpha"], actor_interval)
+    return groups
+
+
+@register_algorithm("sac")
+def build_sac(algo_cfg: Mapping[str, Any], obs_dim: int, action_spec: Bounded, ctx: BuildContext) -> Algorithm:
+    """Soft Actor-Critic (TorchRL's ``SACLoss``, twin critics, learned or fixed temperature)."""
+    actor = make_sac_actor(obs_dim, action_spec, net_config(algo_cfg.get("actor_net")))
+    critic = make_critic(obs_dim, action_spec.shape[-1], net_config(algo_cfg.get("critic_net")))
+    alpha, fixed = resolve_entropy(algo_cfg, ctx.task_defaults)
+    loss = SACLoss(
+        actor,
+        critic,
+        num_qvalue_nets=algo_cfg.get("num_qvalue_nets", 2),
+        loss_function=algo_cfg.get("loss_function", "l2"),
+        alpha_init=alpha,
+        fixed_alpha=fixed,
+        target_entropy=algo_cfg.get("target_entropy", "auto"),
+        action_spec=action_spec,
+    )
+    loss.make_value_estimator(ValueEstimators.TD0, gamma=algo_cfg["gamma"])
+    return Algorithm(
+        name="sac",
+        loss=loss,
+        exploration_policy=actor,
+        eval_policy=actor,
+        optimizers=sac_optimizers(loss, algo_cfg),
+        tau=algo_cfg["tau"],
+    )
+
+
+@register_algorithm("td3")
+def build_td3(algo_cfg: Mapping[str, Any], obs_dim: int, action_spec: Bounded, ctx: BuildContext) -> Algorithm:
+    """TD3 (TorchRL's ``TD3Loss``): Gaussian exploration noise, target smoothing, delayed actor."""
+    actor = make_deterministic_actor(obs_dim, action_spec, net_config(algo_cfg.get("actor_net")))
+    critic = make_critic(obs_dim, action_spec.shape[-1], net_config(algo_cfg.get("critic_net")))
+    loss = TD3Loss(
+        actor,
+        critic,
+        action_spec=action_spec,
+        num_qvalue_nets=algo_cfg.get("num_qvalue_nets", 2),
+        policy_noise=algo_cfg["policy_noise"],
+        noise_clip=algo_cfg["noise_clip"],
+        loss_function=algo_cfg.get("loss_function", "l2"),
+    )
+    loss.make_value_estimator(ValueEstimators.TD0, gamma=algo_cfg["gamma"])
+    std = algo_cfg["exploration_std"]
+    noise = AdditiveGaussianModule(spec=action_spec, sigma_init=std, sigma_end=std, annealing_num_steps=1)
+    interval = algo_cfg.get("actor_update_interval", 2)
+    return Algorithm(
+        name="td3",
+        loss=loss,
+        exploration_policy=TensorDictSequential(actor, noise),
+        eval_policy=actor,
+        optimizers={
+            "critic": OptimizerGroup(_adam(_values(loss.qvalue_network_params), algo_cfg["critic_lr"]), ["loss_qvalue"]),
+            "actor": OptimizerGroup(
+                _adam(_values(loss.actor_network_params), algo_cfg["actor_lr"]), ["loss_actor"], interval
+            ),
+        },
+        tau=algo_cfg["tau"],
+    )
