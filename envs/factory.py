@@ -62,7 +62,7 @@ def resolve(target: str) -> Callable[..., Any]:
     return getattr(importlib.import_module(module_name), attr)
 
 
-def _gym_env(name: str, num_envs: int, device: str) -> EnvBase:
+def _gym_env(name: str, num_envs: int, device: str, render: bool = False) -> EnvBase:
     import gymnasium as gym
 
     if name not in gym.registry:
@@ -76,6 +76,8 @@ def _gym_env(name: str, num_envs: int, device: str) -> EnvBase:
         )
     if num_envs > 1:
         return SerialEnv(num_envs, _GymFactory(name, device))
+    if render:
+        return GymEnv(name, device=device, render_mode="rgb_array")
     return GymEnv(name, device=device)
 
 
@@ -89,21 +91,25 @@ class _GymFactory:
         return GymEnv(self.name, device=self.device)
 
 
-def make_base_env(env_cfg: Mapping[str, Any], num_envs: int = 1, device: str = "cpu", seed: int = 0) -> EnvBase:
-    """The task without drlr's standard transforms (seeded)."""
+def make_base_env(
+    env_cfg: Mapping[str, Any], num_envs: int = 1, device: str = "cpu", seed: int = 0, render: bool = False
+) -> EnvBase:
+    """The task without drlr's standard transforms (seeded); ``render`` enables rgb frames."""
     name = env_cfg["name"]
     if name in PROJECT_ENVS:
         task_kwargs = {k: v for k, v in env_cfg.items() if k not in _FACTORY_KEYS}
         env = resolve(PROJECT_ENVS[name])(num_envs=num_envs, seed=seed, device=device, **task_kwargs)
     else:
-        env = _gym_env(name, num_envs, device)
+        env = _gym_env(name, num_envs, device, render)
         env.set_seed(seed)
     return env
 
 
-def make_env(env_cfg: Mapping[str, Any], num_envs: int = 1, device: str = "cpu", seed: int = 0) -> TransformedEnv:
+def make_env(
+    env_cfg: Mapping[str, Any], num_envs: int = 1, device: str = "cpu", seed: int = 0, render: bool = False
+) -> TransformedEnv:
     """The task with float32 observations, step counter, episode return and init tracker."""
-    base = make_base_env(env_cfg, num_envs=num_envs, device=device, seed=seed)
+    base = make_base_env(env_cfg, num_envs=num_envs, device=device, seed=seed, render=render)
     max_steps = env_cfg.get("max_episode_steps")
     return TransformedEnv(
         base,

@@ -9,7 +9,12 @@ An :class:`Algorithm` is everything the trainer needs from a method:
 - ``eval_policy``: what acts in evaluation, under deterministic exploration;
 - ``optimizers``: one :class:`OptimizerGroup` per set of loss terms, each stepped every
   ``interval`` gradient steps (TD3-style delayed actor updates);
-- ``tau``: the target networks' soft-update rate, applied after every gradient step.
+- ``tau``: the target networks' soft-update rate, applied after every gradient step;
+- ``reads_demo_rows``: the loss consumes the demo rows of the batch itself (DRLR's comparison);
+  otherwise the trainer feeds it the online rows only, unless ``algo.demos_in_loss`` is set.
+
+An algo config that needs a reference policy sets ``uses_reference: true``; the trainer then loads or
+trains one before building and passes it in :class:`BuildContext`.
 
 ``make_algorithm(algo_cfg, obs_dim, action_spec, ...)`` dispatches on ``algo_cfg.name``; the
 registry :data:`ALGORITHMS` maps a name to a builder ``builder(algo_cfg, obs_dim, action_spec, ctx)``.
@@ -54,6 +59,7 @@ class Algorithm:
     eval_policy: TensorDictModuleBase
     optimizers: dict[str, OptimizerGroup]
     tau: float
+    reads_demo_rows: bool = False
     extras: dict[str, Any] = field(default_factory=dict)
 
 

@@ -1,0 +1,374 @@
+"""Replay and demonstration storage.
+
+- **Demo datasets** are Minari datasets on local disk (``<dir>/data/main_data.hdf5`` +
+  ``metadata.json``; no download), written by :func:`write_minari` and read by :func:`read_minari`.
+  Flat ``.npz`` files import through :func:`read_npz`. Every dataset is checked against the env's
+  specs by :func:`validate_demos` (shapes, dtypes, finiteness), with an error naming the file, the
+  field and the expected shape.
+- **Online replay** (:func:`make_online_replay`) is TorchRL's prioritized buffer on memory-mapped
+  storage; the priority is the loss's ``td_error``; ``alpha=0`` gives uniform sampling.
+- **Demo storage** (:class:`DemoStorage`) is a separate fixed buffer.
+- :class:`MixedSampler` draws an online batch and a demo batch of configured sizes in one call,
+  tags every row with ``is_demo`` and updates the priorities of online rows only.
+
+A transition is a TED-layout TensorDict: ``observation``, ``action``, ``is_demo`` and
+``("next", observation | reward | done | terminated | truncated)``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from tensordict import TensorDict, TensorDictBase
+from torchrl.data import (
+    LazyMemmapStorage,
+    LazyTensorStorage,
+    TensorDictPrioritizedReplayBuffer,
+    TensorDictReplayBuffer,
+)
+
+from drlr import DrlrError
+
+TRANSITION_KEYS: tuple[Any, ...] = (
+    "observation",
+    "action",
+    "is_demo",
+    ("next", "observation"),
+    ("next", "reward"),
+    ("next", "done"),
+    ("next", "terminated"),
+    ("next", "truncated"),
+)
+_FINGERPRINT_KEYS = (
+    "observation",
+    "action",
+    ("next", "observation"),
+    ("next", "reward"),
+    ("next", "terminated"),
+    ("next", "truncated"),
+)
+
+
+def fingerprint(demos: TensorDictBase) -> str:
+    """A sha256 of a demo dataset's transitions (what a reference policy was trained on)."""
+    h = hashlib.sha256()
+    for key in _FINGERPRINT_KEYS:
+        h.update(np.ascontiguousarray(demos.get(key).detach().cpu().numpy()).tobytes())
+    return h.hexdigest()[:16]
+
+
+def transitions(
+    observations: torch.Tensor,
+    actions: torch.Tensor,
+    rewards: torch.Tensor,
+    next_observations: torch.Tensor,
+    terminations: torch.Tensor,
+    truncations: torch.Tensor,
+    is_demo: bool = True,
+) -> TensorDict:
+    """Assemble flat arrays ``[N, ...]`` into TED-layout transitions."""
+    n = observations.shape[0]
+    term = terminations.reshape(n, 1).bool()
+    trunc = truncations.reshape(n, 1).bool()
+    return TensorDict(
+        {
+            "observation": observations.float(),
+            "action": actions.float(),
+            "is_demo": torch.full((n, 1), is_demo),
+            "next": {
+                "observation": next_observations.float(),
+                "reward": rewards.reshape(n, 1).float(),
+                "done": term | trunc,
+                "terminated": term,
+                "truncated": trunc,
+            },
+        },
+        batch_size=[n],
+    )
+
+
+# ----------------------------------------------------------------------------------- validation
+
+
+def _check_field(
+    source: str, field: str, value: torch.Tensor, trailing: Sequence[int], n: int | None
+) -> None:
+    expected = f"(N, {', '.join(map(str, trailing))})" if trailing else "(N,)"
+    if value.ndim != 1 + len(trailing) or tuple(value.shape[1:]) != tuple(trailing):
+        raise DrlrError(
+            f"{source}: field '{field}' has shape {tuple(value.shape)}, expected {expected} to match the env's specs"
+        )
+    if n is not None and value.shape[0] != n:
+        raise DrlrError(
+            f"{source}: field '{field}' has {value.shape[0]} rows, expected {n} like 'observation'"
+        )
+    if value.is_floating_point() and not torch.isfinite(value).all():
+        bad = int((~torch.isfinite(value)).reshape(value.shape[0], -1).any(-1).nonzero()[0, 0])
+        raise DrlrError(
+            f"{source}: field '{field}' holds NaN or inf (first at row {bad}); fix or drop those rows"
+        )
+
+
+def validate_demos(
+    demos: TensorDictBase, obs_shape: Sequence[int], action_shape: Sequence[int], source: str
+) -> TensorDictBase:
+    """Check a demo TensorDict against the env's observation and action shapes."""
+    n = demos.batch_size[0] if demos.batch_dims == 1 else None
+    if n is None or n == 0:
+        raise DrlrError(f"{source}: no transitions found; record demos with `drlr demos record`")
+    fields = {
+        "observation": tuple(obs_shape),
+        "action": tuple(action_shape),
+        ("next", "observation"): tuple(obs_shape),
+        ("next", "reward"): (1,),
+        ("next", "terminated"): (1,),
+        ("next", "truncated"): (1,),
+    }
+    for key, trailing in fields.items():
+        name = key if isinstance(key, str) else "next_" + key[1]
+        if key not in demos.keys(include_nested=True):
+            raise DrlrError(f"{source}: field '{name}' is missing")
+        _check_field(source, name, demos.get(key), trailing, n)
+    return demos
+
+
+# ----------------------------------------------------------------------------------------- Minari
+
+
+def _data_dir(path: str | os.PathLike) -> Path:
+    """The folder holding ``main_data.hdf5`` (a dataset folder or its ``data`` subfolder)."""
+    p = Path(path).expanduser().resolve()
+    return p if (p / "metadata.json").exists() or p.name == "data" else p / "data"
+
+
+def _box(
+    shape: Sequence[int], low: float | np.ndarray = -np.inf, high: float | np.ndarray = np.inf
+):
+    import gymnasium as gym
+
+    return gym.spaces.Box(low=low, high=high, shape=tuple(shape), dtype=np.float32)
+
+
+def write_minari(
+    path: str | os.PathLike,
+    episodes: Sequence[TensorDictBase],
+    dataset_id: str,
+    action_low: torch.Tensor,
+    action_high: torch.Tensor,
+    metadata: dict[str, Any] | None = None,
+) -> Path:
+    """Write complete episodes (TED trajectories ``[T]``) as a Minari dataset at ``path``."""
+    import minari
+    from minari.data_collector.episode_buffer import EpisodeBuffer
+    from minari.dataset.minari_storage import MinariStorage
+
+    data_dir = _data_dir(path)
+    if data_dir.exists() and any(data_dir.iterdir()):
+        raise DrlrError(
+            f"{data_dir.parent}: a dataset already exists there; choose another output path"
+        )
+    data_dir.mkdir(parents=True, exist_ok=True)
+    obs_dim = episodes[0]["observation"].shape[-1]
+    storage = MinariStorage.new(
+        data_dir,
+        observation_space=_box((obs_dim,)),
+        action_space=_box(action_low.shape, action_low.numpy(), action_high.numpy()),
+    )
+    info = {"dataset_id": dataset_id, "minari_version": minari.__version__, **(metadata or {})}
+    storage.update_metadata(
+        {k: v if isinstance(v, str | int | float) else json.dumps(v) for k, v in info.items()}
+    )
+    buffers = [_episode_buffer(i, ep, EpisodeBuffer) for i, ep in enumerate(episodes)]
+    storage.update_episodes(buffers)
+    return data_dir.parent
+
+
+def _episode_buffer(i: int, ep: TensorDictBase, buffer_cls: type) -> Any:
+    obs = torch.cat([ep["observation"], ep["next", "observation"][-1:]], 0)
+    return buffer_cls(
+        id=i,
+        observations=obs.numpy().astype(np.float32),
+        actions=ep["action"].numpy().astype(np.float32),
+        rewards=ep["next", "reward"].reshape(-1).numpy().astype(np.float64).tolist(),
+        terminations=ep["next", "terminated"].reshape(-1).numpy().tolist(),
+        truncations=ep["next", "truncated"].reshape(-1).numpy().tolist(),
+        infos={},
+    )
+
+
+def read_minari(path: str | os.PathLike) -> TensorDict:
+    """Read a local Minari dataset into flat transitions (with an ``episode`` index column)."""
+    from minari import MinariDataset
+
+    data_dir = _data_dir(path)
+    if not (data_dir / "main_data.hdf5").exists():
+        raise DrlrError(f"{path}: no Minari dataset here (expected {data_dir}/main_data.hdf5)")
+    try:
+        episodes = list(MinariDataset(data_dir).iterate_episodes())
+    except Exception as exc:  # h5py/minari raise many kinds on a damaged file
+        raise DrlrError(
+            f"{path}: cannot read the Minari dataset ({type(exc).__name__}: {exc}); re-record it"
+        ) from exc
+    parts = []
+    for i, ep in enumerate(episodes):
+        obs = torch.as_tensor(np.asarray(ep.observations))
+        if obs.ndim != 2:
+            raise DrlrError(
+                f"{path}: episode {i} field 'observations' has shape {tuple(obs.shape)}, expected (T+1, obs_dim)"
+            )
+        td = transitions(
+            obs[:-1],
+            torch.as_tensor(np.asarray(ep.actions)),
+            torch.as_tensor(ep.rewards),
+            obs[1:],
+            torch.as_tensor(ep.terminations),
+            torch.as_tensor(ep.truncations),
+        )
+        td["episode"] = torch.full((td.shape[0],), i, dtype=torch.long)
+        parts.append(td)
+    if not parts:
+        raise DrlrError(f"{path}: the dataset holds no episodes")
+    return torch.cat(parts, 0)
+
+
+# -------------------------------------------------------------------------------------------- npz
+
+_NPZ_FIELDS = ("observations", "actions", "rewards", "terminations", "truncations")
+
+
+def read_npz(path: str | os.PathLike) -> TensorDict:
+    """Import flat transitions from ``.npz``.
+
+    Fields: ``observations [N, obs]``, ``actions [N, act]``, ``rewards [N]``, ``terminations [N]``,
+    ``truncations [N]`` and optionally ``next_observations [N, obs]``. Without next observations,
+    ``next_observation[i] = observations[i + 1]`` inside an episode; a truncated episode end has no
+    successor and is dropped, a terminal one keeps its own observation (it is never bootstrapped).
+    """
+    try:
+        with np.load(path, allow_pickle=False) as f:
+            arrays = {k: f[k] for k in f.files}
+    except Exception as exc:
+        raise DrlrError(f"{path}: cannot read the .npz file ({type(exc).__name__}: {exc})") from exc
+    missing = [k for k in _NPZ_FIELDS if k not in arrays]
+    if missing:
+        raise DrlrError(
+            f"{path}: field '{missing[0]}' is missing (needed: {', '.join(_NPZ_FIELDS)})"
+        )
+    t = {k: torch.as_tensor(v) for k, v in arrays.items()}
+    obs, n = t["observations"], t["observations"].shape[0]
+    for k in ("actions", "rewards", "terminations", "truncations"):
+        if t[k].shape[0] != n:
+            raise DrlrError(
+                f"{path}: field '{k}' has {t[k].shape[0]} rows, expected {n} like 'observations'"
+            )
+    term, trunc = t["terminations"].bool().reshape(n), t["truncations"].bool().reshape(n)
+    if "next_observations" in t:
+        nxt, keep = t["next_observations"], torch.ones(n, dtype=torch.bool)
+    else:
+        nxt = torch.cat([obs[1:], obs[-1:]], 0)
+        end = term | trunc
+        nxt[end] = obs[end]
+        keep = ~(trunc & ~term)
+        keep[-1] = keep[-1] & bool(term[-1])
+    return transitions(
+        obs[keep],
+        t["actions"][keep],
+        t["rewards"].reshape(n)[keep],
+        nxt[keep],
+        term[keep],
+        trunc[keep],
+    )
+
+
+def load_demos(
+    path: str | os.PathLike, obs_shape: Sequence[int], action_shape: Sequence[int]
+) -> TensorDict:
+    """Read and validate a demo dataset: a Minari dataset folder or an ``.npz`` file."""
+    p = Path(path).expanduser()
+    if not p.exists():
+        raise DrlrError(
+            f"{path}: no such demo dataset; record one with `drlr demos record` or fix demos.path"
+        )
+    demos = read_npz(p) if p.suffix == ".npz" else read_minari(p)
+    return validate_demos(demos, obs_shape, action_shape, str(path))
+
+
+# ---------------------------------------------------------------------------------------- buffers
+
+
+def make_online_replay(
+    capacity: int, alpha: float, beta: float, scratch_dir: str | os.PathLike | None
+) -> TensorDictPrioritizedReplayBuffer:
+    """Prioritized online replay on memory-mapped storage (``alpha=0``: uniform)."""
+    storage = LazyMemmapStorage(int(capacity), scratch_dir=scratch_dir, existsok=True)
+    return TensorDictPrioritizedReplayBuffer(
+        alpha=alpha, beta=beta, priority_key="td_error", storage=storage
+    )
+
+
+class DemoStorage(TensorDictReplayBuffer):
+    """A fixed buffer holding the demo transitions (uniform sampling, never overwritten)."""
+
+    def __init__(self, demos: TensorDictBase) -> None:
+        super().__init__(storage=LazyTensorStorage(max(1, demos.shape[0])))
+        self.demos = demos.select(*TRANSITION_KEYS, strict=False)
+        self.demos.set("is_demo", torch.ones(demos.shape[0], 1, dtype=torch.bool))
+        self.extend(self.demos)
+
+    @property
+    def states(self) -> torch.Tensor:
+        """Observations of all demo transitions ``[N, obs_dim]`` (DRLR's comparison states)."""
+        return self.demos["observation"]
+
+
+def as_transitions(batch: TensorDictBase) -> TensorDictBase:
+    """Flatten a collector batch and keep the transition keys (marked online)."""
+    flat = batch.reshape(-1)
+    out = flat.select(*TRANSITION_KEYS, strict=False)
+    out.set("is_demo", torch.zeros(flat.shape[0], 1, dtype=torch.bool))
+    return out
+
+
+class MixedSampler:
+    """Draws ``batch_size`` online rows and ``demo_batch_size`` demo rows in one call.
+
+    Demo rows get ``index = -1`` (skipped by the priority update) and ``priority_weight = 1``.
+    """
+
+    def __init__(
+        self,
+        online: TensorDictPrioritizedReplayBuffer,
+        demos: DemoStorage | None,
+        batch_size: int,
+        demo_batch_size: int = 0,
+    ):
+        if demo_batch_size and demos is None:
+            raise DrlrError(
+                "demo_batch_size > 0 needs demonstrations: set demos.path or demo_batch_size=0"
+            )
+        self.online, self.demos = online, demos
+        self.batch_size, self.demo_batch_size = int(batch_size), int(demo_batch_size)
+
+    def sample(self) -> TensorDictBase:
+        batch = self.online.sample(self.batch_size)
+        if not self.demo_batch_size:
+            return batch
+        demo = self.demos.sample(self.demo_batch_size)
+        demo.set("index", torch.full((self.demo_batch_size,), -1, dtype=batch["index"].dtype))
+        demo.set(
+            "priority_weight",
+            torch.ones(self.demo_batch_size, dtype=batch["priority_weight"].dtype),
+        )
+        return torch.cat([batch, demo.select(*batch.keys(True, True))], 0)
+
+    def update_priority(self, batch: TensorDictBase) -> None:
+        """Write the loss's ``td_error`` back as priorities of the online rows."""
+        if "td_error" in batch.keys():
+            self.online.update_tensordict_priority(batch)

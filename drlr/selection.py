@@ -1,0 +1,258 @@
+"""Action-selection rules of DRLR and IBRL, shared by acting and bootstrapping.
+
+The rules decide, for each state at hand, whether the reference policy mu (BC or TD3+BC) or the RL
+policy pi proposes the action. Every rule compares target-critic values Q' (min over the twin
+heads, or over a random pair of an ensemble: :func:`min_over_heads`):
+
+- ``drlr``: the paper's rule (eq. action_seclect), one decision for the whole batch::
+
+      a*(s) = mu(s) if mean_j Q'(s'_j, mu(s'_j)) > mean_i Q'(s_i, pi(s_i)) else pi(s)
+
+  with s'_j demo states and s_i the states at hand (replay next-states, or the envs' current states).
+- ``drlr_per_sample``: ablation; each state compares its own Q'(s_i, pi(s_i)) with the demo mean.
+- ``drlr_nearest``: the paper's future work; each state compares Q'(s_i, pi(s_i)) with the mean of
+  Q'(s'_k, mu(s'_k)) over its k nearest demo states (Euclidean, or Mahalanobis after whitening).
+- ``ibrl``: IBRL's per-sample argmax of Q'(s_i, mu(s_i)) against Q'(s_i, pi(s_i)).
+- ``ibrl_soft``: IBRL's Boltzmann choice, P(mu) = softmax(beta * [Q'_pi, Q'_mu])[mu]; greedy when
+  acting deterministically.
+- ``none``: always the RL policy (plain SAC / TD3).
+
+:func:`select_reference` holds the rules as pure tensor functions; :class:`ActionSelector` applies
+them while acting (Algorithm 1, lines 7-9) and writes ``action``, ``ref_selected``, ``q_ref`` and
+``q_rl``. The losses (:mod:`drlr.losses`) apply the same functions in the bootstrap.
+"""
+
+from __future__ import annotations
+
+import torch
+from tensordict import TensorDict, TensorDictBase
+from tensordict.nn import TensorDictModuleBase
+from torch import nn
+from torchrl.envs.utils import ExplorationType, exploration_type, set_exploration_type
+
+from drlr import DrlrError
+
+RULES = ("drlr", "drlr_per_sample", "drlr_nearest", "ibrl", "ibrl_soft", "none")
+# Rules whose reference values come from demo states, not from the states at hand.
+DEMO_RULES = ("drlr", "drlr_per_sample", "drlr_nearest")
+EVAL_MODES = ("rl", "hybrid")
+METRICS = ("euclidean", "mahalanobis")
+
+
+def check_rule(rule: str) -> str:
+    """Return ``rule`` or raise a one-line :class:`DrlrError`."""
+    if rule not in RULES:
+        raise DrlrError(f"unknown selection rule {rule!r}: choose one of {list(RULES)}")
+    return rule
+
+
+def masked_mean(x: torch.Tensor, weight: torch.Tensor | None = None) -> torch.Tensor:
+    """Mean of ``x`` ([M]) weighted by ``weight`` ([M], 0/1 masks included); no host sync."""
+    if weight is None:
+        return x.mean()
+    weight = weight.to(x.dtype)
+    return (x * weight).sum() / weight.sum().clamp_min(1e-8)
+
+
+def min_over_heads(q: torch.Tensor, num_min: int = 2, heads: torch.Tensor | None = None) -> torch.Tensor:
+    """Target value of a critic ensemble: min over all heads when there are at most ``num_min``,
+    else min over ``heads`` (indices) or a random subset of ``num_min`` heads (RED-Q / RLPD / IBRL).
+
+    ``q`` is ``[N, ...]``; the result drops the head dimension.
+    """
+    n = q.shape[0]
+    if heads is None and n > num_min:
+        heads = random_heads(n, num_min, q.device)
+    if heads is not None:
+        q = q.index_select(0, heads)
+    return q.min(0)[0]
+
+
+def random_heads(n: int, num_min: int = 2, device: torch.device | str | None = None) -> torch.Tensor | None:
+    """Indices of ``num_min`` distinct heads out of ``n`` (None when all heads are used)."""
+    if n <= num_min:
+        return None
+    return torch.randperm(n, device=device)[:num_min]
+
+
+def select_reference(
+    rule: str,
+    q_rl: torch.Tensor,
+    q_ref: torch.Tensor | None,
+    *,
+    rl_weight: torch.Tensor | None = None,
+    ref_weight: torch.Tensor | None = None,
+    beta: float = 10.0,
+    greedy: bool = False,
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Which states take the reference action, and the reference value each was compared with.
+
+    Args:
+        rule: one of :data:`RULES`.
+        q_rl: Q'(s_i, pi(s_i)) for the states at hand, ``[B]``.
+        q_ref: the reference side: ``drlr`` / ``drlr_per_sample``: Q'(s'_j, mu(s'_j)) on demo states
+            ``[M]``; ``drlr_nearest``: on each state's k nearest demo states ``[B, k]``; ``ibrl`` /
+            ``ibrl_soft``: Q'(s_i, mu(s_i)) ``[B]``; ``none``: ignored.
+        rl_weight: ``[B]`` weights of the states at hand in the ``drlr`` batch mean (0 excludes a
+            row, e.g. demo rows of a mixed batch); None = all rows.
+        ref_weight: ``[M]`` weights of the demo states in the demo mean; None = all.
+        beta: Boltzmann inverse temperature of ``ibrl_soft`` (IBRL: 10 for state tasks).
+        greedy: ``ibrl_soft`` takes the argmax instead of sampling (deterministic acting).
+
+    Returns:
+        ``(use_ref [B] bool, q_ref_cmp [B])``: the choice and the reference value it compared.
+    """
+    check_rule(rule)
+    if rule == "none":
+        return torch.zeros_like(q_rl, dtype=torch.bool), torch.full_like(q_rl, float("nan"))
+    if rule in ("drlr", "drlr_per_sample"):
+        ref = masked_mean(q_ref.reshape(-1), ref_weight).expand_as(q_rl)
+        rl = masked_mean(q_rl, rl_weight).expand_as(q_rl) if rule == "drlr" else q_rl
+        return ref > rl, ref
+    if rule == "drlr_nearest":
+        ref = q_ref.mean(-1)
+        return ref > q_rl, ref
+    if rule == "ibrl" or greedy:
+        return q_ref > q_rl, q_ref
+    p_ref = torch.sigmoid(beta * (q_ref - q_rl))  # softmax over {pi, mu} of beta * Q'
+    return torch.bernoulli(p_ref).bool(), q_ref
+
+
+def whiten(states: torch.Tensor, whitener: torch.Tensor | None) -> torch.Tensor:
+    """``states @ W`` with W W^T = the demo precision, so Euclidean = Mahalanobis distance."""
+    return states if whitener is None else states @ whitener
+
+
+def nearest_demo_states(
+    states: torch.Tensor,
+    demo_states: torch.Tensor,
+    k: int,
+    whitener: torch.Tensor | None = None,
+    whitened_demo: torch.Tensor | None = None,
+) -> torch.Tensor:
+    """The ``k`` demo states nearest to each state: ``[B, obs] -> [B, k, obs]``.
+
+    Euclidean without ``whitener``; Mahalanobis under the demo Gaussian with it (see
+    :class:`drlr.diagnostics.DemoGaussian`). ``whitened_demo`` caches ``whiten(demo_states)``.
+    """
+    k = min(k, demo_states.shape[0])
+    ref = whiten(demo_states, whitener) if whitened_demo is None else whitened_demo
+    dist = torch.cdist(whiten(states, whitener), ref)  # [B, N]
+    idx = dist.topk(k, dim=-1, largest=False).indices  # [B, k]
+    return demo_states[idx]
+
+
+def critic_values(
+    critic: nn.Module, params: TensorDictBase, obs_td: TensorDictBase, action: torch.Tensor, action_key="action"
+) -> torch.Tensor:
+    """Q of every ensemble member: ``[N, *batch]`` (vmap over the stacked ``params``)."""
+    td = obs_td.copy()
+    td.set(action_key, action)
+
+    def one(td_, p):
+        with p.to_module(critic):
+            return critic(td_).get("state_action_value")
+
+    return torch.vmap(one, (None, 0), randomness="different")(td, params).squeeze(-1)
+
+
+class ActionSelector(TensorDictModuleBase):
+    """Acting policy of DRLR / IBRL: the RL policy, the reference policy and the target critic.
+
+    Per call (one environment step of every env in the batch) it proposes pi(s) (sampled under
+    random exploration, the mean otherwise) and mu(s), scores them with the LOSS's target critic
+    parameters (``loss.target_qvalue_network_params``; TorchRL re-creates ensemble parameters inside
+    the loss, so the critic module passed to the loss must not be used), applies ``rule`` and
+    writes:
+
+    - ``action``: the chosen action;
+    - ``ref_selected`` ``[..., 1]`` bool: the reference policy acted;
+    - ``q_ref`` ``[..., 1]``: the reference value compared (``drlr``: the mean of
+      Q'(s'_j, mu(s'_j)) over ``compare_batch_size`` demo states drawn at this step);
+    - ``q_rl`` ``[..., 1]``: Q'(s, pi(s)).
+
+    Everything it needs is a parameter or buffer inside it (actor, reference, target critic params,
+    demo states), so ``collector.update_policy_weights_()`` ships all of it to the workers, and it
+    pickles for spawned multi-process collectors. ``mode="rl"`` acts with pi only (the flags stay
+    False); ``"hybrid"`` applies the rule.
+    """
+
+    def __init__(
+        self,
+        rl_policy: TensorDictModuleBase,
+        reference: TensorDictModuleBase,
+        critic: TensorDictModuleBase,
+        critic_params: TensorDictBase,
+        demo_states: torch.Tensor | None = None,
+        *,
+        rule: str = "drlr",
+        compare_batch_size: int = 128,
+        k: int = 5,
+        whitener: torch.Tensor | None = None,
+        beta: float = 10.0,
+        num_min: int = 2,
+        mode: str = "hybrid",
+        action_key: str = "action",
+        observation_key: str = "observation",
+    ) -> None:
+        super().__init__()
+        check_rule(rule)
+        if mode not in EVAL_MODES:
+            raise DrlrError(f"unknown selector mode {mode!r}: choose one of {list(EVAL_MODES)}")
+        if rule in DEMO_RULES and demo_states is None:
+            raise DrlrError(f"selection rule {rule!r} needs demo states: pass the demo observations")
+        self.rl_policy, self.reference, self.critic = rl_policy, reference, critic
+        self.critic_params = critic_params
+        self.rule, self.mode = rule, mode
+        self.compare_batch_size, self.k, self.beta, self.num_min = compare_batch_size, k, beta, num_min
+        self.action_key, self.observation_key = action_key, observation_key
+        demo = demo_states if demo_states is not None else torch.zeros(0, 0)
+        self.register_buffer("demo_states", demo.detach().clone())
+        self.register_buffer("whitener", None if whitener is None else whitener.detach().clone())
+        self.register_buffer("whitened_demo", whiten(self.demo_states, self.whitener) if demo.numel() else None)
+        self.in_keys = list(dict.fromkeys([*rl_policy.in_keys, *reference.in_keys, observation_key]))
+        self.out_keys = [action_key, "ref_selected", "q_ref", "q_rl"]
+
+    def _q(self, obs: torch.Tensor, action: torch.Tensor, heads: torch.Tensor | None) -> torch.Tensor:
+        obs_td = TensorDict({self.observation_key: obs}, obs.shape[:-1])
+        return min_over_heads(critic_values(self.critic, self.critic_params, obs_td, action), self.num_min, heads)
+
+    def _mu(self, obs: torch.Tensor) -> torch.Tensor:
+        with set_exploration_type(ExplorationType.DETERMINISTIC):
+            td = TensorDict({self.observation_key: obs}, obs.shape[:-1])
+            return self.reference(td).get(self.action_key)
+
+    def _reference_values(self, obs, a_ref, heads) -> torch.Tensor | None:
+        if self.rule in ("drlr", "drlr_per_sample"):
+            idx = torch.randint(self.demo_states.shape[0], (self.compare_batch_size,), device=obs.device)
+            demo = self.demo_states[idx]
+            return self._q(demo, self._mu(demo), heads)
+        if self.rule == "drlr_nearest":
+            near = nearest_demo_states(obs, self.demo_states, self.k, self.whitener, self.whitened_demo)
+            return self._q(near, self._mu(near), heads)
+        if self.rule in ("ibrl", "ibrl_soft"):
+            return self._q(obs, a_ref, heads)
+        return None
+
+    @torch.no_grad()
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        flat = tensordict.select(*self.in_keys).reshape(-1)
+        a_rl = self.rl_policy(flat.copy()).get(self.action_key)
+        obs = flat.get(self.observation_key)
+        n_params = self.critic_params.batch_size[0]
+        heads = random_heads(n_params, self.num_min, obs.device)
+        q_rl = self._q(obs, a_rl, heads)
+        if self.mode == "rl" or self.rule == "none":
+            use_ref, q_ref, action = torch.zeros_like(q_rl, dtype=torch.bool), torch.full_like(q_rl, float("nan")), a_rl
+        else:
+            a_ref = self._mu(obs)
+            greedy = exploration_type() not in (ExplorationType.RANDOM, None)
+            q_ref_side = self._reference_values(obs, a_ref, heads)
+            use_ref, q_ref = select_reference(self.rule, q_rl, q_ref_side, beta=self.beta, greedy=greedy)
+            action = torch.where(use_ref.unsqueeze(-1), a_ref, a_rl)
+        shape = tensordict.shape
+        tensordict.set(self.action_key, action.reshape(*shape, action.shape[-1]))
+        tensordict.set("ref_selected", use_ref.reshape(*shape, 1))
+        tensordict.set("q_ref", q_ref.reshape(*shape, 1))
+        tensordict.set("q_rl", q_rl.reshape(*shape, 1))
+        return tensordict

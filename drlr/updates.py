@@ -1,0 +1,81 @@
+"""One gradient step of an :class:`~drlr.losses.Algorithm`, as a TorchRL ``OptimizationStepper``.
+
+Per step: the loss runs on the sampled batch (online rows, plus the demo rows when the algorithm
+reads them or ``demos_in_loss`` is set), each :class:`~drlr.losses.OptimizerGroup` whose interval
+has come steps on the sum of its loss terms (one backward pass, per-group gradient-norm clipping),
+the ``td_error`` priorities of the online rows are written back, and the target networks are
+soft-updated (``Algorithm.tau``). Non-finite losses are flagged without a host sync and checked
+once per update round by :meth:`AlgorithmStepper.check_finite`.
+"""
+
+from __future__ import annotations
+
+import torch
+from tensordict import TensorDict, TensorDictBase
+from torchrl.objectives import SoftUpdate
+from torchrl.trainers import OptimizationStepper, Trainer
+
+from drlr import DrlrError
+from drlr.data import MixedSampler
+from drlr.losses import Algorithm
+
+
+class AlgorithmStepper(OptimizationStepper):
+    """Steps the algorithm's optimisers on one batch (see the module docstring)."""
+
+    updates_replay_priority = True
+
+    def __init__(self, algorithm: Algorithm, sampler: MixedSampler, grad_clip: float | None, demos_in_loss: bool) -> None:
+        self.algorithm = algorithm
+        self.sampler = sampler
+        self.grad_clip = grad_clip
+        self.demos_in_loss = demos_in_loss
+        self.target_updater = SoftUpdate(algorithm.loss, tau=algorithm.tau)
+        self.optimizer_step_count = 0
+        self._finite = torch.ones((), dtype=torch.bool)
+
+    def _loss_batch(self, batch: TensorDictBase) -> TensorDictBase:
+        if self.demos_in_loss or self.algorithm.reads_demo_rows or "is_demo" not in batch.keys():
+            return batch
+        return batch[~batch["is_demo"].reshape(-1)]
+
+    def step(self, trainer: Trainer, sub_batch: TensorDictBase) -> TensorDictBase:
+        batch = self._loss_batch(sub_batch)
+        losses = self.algorithm.loss(batch)
+        active = [g for g in self.algorithm.optimizers.values() if self.optimizer_step_count % g.interval == 0]
+        total = sum(losses[k] for g in active for k in g.loss_keys)
+        total.backward()
+        self._finite = self._finite & torch.isfinite(total.detach())
+        out = {}
+        for name, group in self.algorithm.optimizers.items():
+            if group in active:
+                if self.grad_clip:
+                    out[f"grad_norm_{name}"] = torch.nn.utils.clip_grad_norm_(group.params, self.grad_clip)
+                group.optimizer.step()
+        for group in self.algorithm.optimizers.values():
+            group.optimizer.zero_grad(set_to_none=True)
+        self.target_updater.step()
+        self.sampler.update_priority(batch)
+        self.optimizer_step_count += 1
+        detached = losses.detach().exclude(*[k for k, v in losses.items() if v.ndim > 0])
+        detached.update(TensorDict(out, []))
+        return detached
+
+    def check_finite(self, frames: int) -> None:
+        """Raise if any loss since the last check was NaN or infinite."""
+        if not bool(self._finite):
+            raise DrlrError(
+                f"non-finite loss during the update round ending at frame {frames}: training stopped and the "
+                "last checkpoint kept; lower the learning rates, clip gradients (algo.grad_clip) or check rewards"
+            )
+
+    def state_dict(self) -> dict:
+        return {
+            "optimizer_step_count": self.optimizer_step_count,
+            "optimizers": {k: g.optimizer.state_dict() for k, g in self.algorithm.optimizers.items()},
+        }
+
+    def load_state_dict(self, state_dict: dict) -> None:
+        self.optimizer_step_count = state_dict["optimizer_step_count"]
+        for k, g in self.algorithm.optimizers.items():
+            g.optimizer.load_state_dict(state_dict["optimizers"][k])

@@ -1,0 +1,149 @@
+"""The bootstrap proposal shared by :class:`~drlr.losses.DRLRLoss` and :class:`~drlr.losses.IBRLLoss`.
+
+:class:`BootstrapSelectionMixin` adds to a TorchRL loss:
+
+- the frozen reference policy mu (a plain attribute: not a parameter of the loss, never trained,
+  not in its ``state_dict``);
+- the selection rule of :mod:`drlr.selection` applied at s_{t+1} (eq. target_est / target_est_sac):
+  given the RL candidate a_rl(s_{t+1}) and mu(s_{t+1}), it returns Q'(s_{t+1}, a*(s_{t+1}));
+- the demo rows of a mixed batch (``is_demo``): they serve the ``drlr`` comparison
+  (mean Q'(s', mu(s')) over the demo rows' next states) and are excluded from the loss terms by a
+  zero weight unless ``demos_in_loss`` (RLPD); weights keep the update free of host syncs;
+- detached diagnostics of the last bootstrap (``bootstrap_*`` entries of the loss output).
+"""
+
+from __future__ import annotations
+
+import torch
+from tensordict import TensorDict, TensorDictBase
+from tensordict.nn import TensorDictModuleBase
+from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+from drlr import DrlrError
+from drlr.selection import (
+    DEMO_RULES,
+    check_rule,
+    critic_values,
+    masked_mean,
+    min_over_heads,
+    nearest_demo_states,
+    random_heads,
+    select_reference,
+    whiten,
+)
+
+
+class BootstrapSelectionMixin:
+    """Selection of the bootstrap action for a TorchRL SAC / TD3 loss (see the module docstring).
+
+    Call :meth:`_init_selection` at the end of the loss's ``__init__``.
+    """
+
+    def _init_selection(
+        self,
+        reference: TensorDictModuleBase | None,
+        *,
+        rule: str,
+        demo_states: torch.Tensor | None,
+        compare_batch_size: int,
+        k: int,
+        whitener: torch.Tensor | None,
+        beta: float,
+        num_min: int,
+        demos_in_loss: bool,
+    ) -> None:
+        check_rule(rule)
+        if rule != "none" and reference is None:
+            raise DrlrError(f"selection rule {rule!r} needs a reference policy: train or load one")
+        if rule == "drlr_nearest" and demo_states is None:
+            raise DrlrError("selection rule 'drlr_nearest' needs the demo states (demo_states=...)")
+        if reference is not None:
+            reference.requires_grad_(False)
+        self.__dict__["reference"] = reference  # frozen, outside parameters() and state_dict()
+        self.rule, self.k, self.beta, self.num_min = rule, k, beta, num_min
+        self.compare_batch_size, self.demos_in_loss = compare_batch_size, demos_in_loss
+        demo = None if demo_states is None else demo_states.detach().clone()
+        self.register_buffer("demo_states", demo, persistent=False)
+        self.register_buffer("whitener", whitener, persistent=False)
+        wd = None if demo is None else whiten(demo, whitener)
+        self.register_buffer("whitened_demo", wd, persistent=False)
+        self._last_bootstrap: dict[str, torch.Tensor] = {}
+
+    # -- demo rows ---------------------------------------------------------------------------------
+    def _online_weight(self, tensordict: TensorDictBase) -> torch.Tensor | None:
+        """1 on online rows, 0 on demo rows (``[B]`` float), None if the batch has no ``is_demo``."""
+        is_demo = tensordict.get(self.tensor_keys.is_demo, None)
+        if is_demo is None:
+            return None
+        return (~is_demo.reshape(tensordict.shape)).float()
+
+    def _maybe_get_priority_weight(self, tensordict: TensorDictBase) -> torch.Tensor | None:
+        """Priority weights times the online mask: demo rows do not train unless ``demos_in_loss``."""
+        weights = super()._maybe_get_priority_weight(tensordict)
+        online = None if self.demos_in_loss else self._online_weight(tensordict)
+        if online is None:
+            return weights
+        return online if weights is None else weights * online
+
+    # -- target critic -----------------------------------------------------------------------------
+    def _target_q(self, obs: torch.Tensor, action: torch.Tensor, heads: torch.Tensor | None) -> torch.Tensor:
+        """Q'(s, a): min over the twin heads, or over the random pair ``heads`` of an ensemble."""
+        obs_td = TensorDict({self.tensor_keys.observation: obs}, obs.shape[:-1])
+        q = critic_values(self.qvalue_network, self.target_qvalue_network_params, obs_td, action)
+        return min_over_heads(q, self.num_min, heads)
+
+    def _mu(self, obs: torch.Tensor) -> torch.Tensor:
+        with set_exploration_type(ExplorationType.DETERMINISTIC):
+            td = TensorDict({self.tensor_keys.observation: obs}, obs.shape[:-1])
+            return self.reference(td).get(self.tensor_keys.action)
+
+    def _reference_side(self, next_obs, q_mu, is_demo_w, heads) -> tuple[torch.Tensor | None, torch.Tensor | None]:
+        """The reference values of the rule and their weights (see :func:`select_reference`)."""
+        if self.rule in ("ibrl", "ibrl_soft"):
+            return q_mu, None
+        if self.rule == "drlr_nearest":
+            near = nearest_demo_states(next_obs, self.demo_states, self.k, self.whitener, self.whitened_demo)
+            return self._target_q(near, self._mu(near), heads), None
+        if self.rule in DEMO_RULES and self.demo_states is not None and self.compare_batch_size > 0:
+            idx = torch.randint(self.demo_states.shape[0], (self.compare_batch_size,), device=next_obs.device)
+            demo = self.demo_states[idx]
+            return self._target_q(demo, self._mu(demo), heads), None
+        if is_demo_w is None:
+            raise DrlrError(
+                f"selection rule {self.rule!r} needs demo rows in the batch ('is_demo') or demo_states "
+                "with compare_batch_size > 0"
+            )
+        return q_mu, is_demo_w  # demo rows of the batch: s'_j = their next states
+
+    def _next_value(self, tensordict: TensorDictBase, next_obs: torch.Tensor, a_rl: torch.Tensor) -> torch.Tensor:
+        """Q'(s_{t+1}, a*(s_{t+1})) ``[B]`` for the configured rule; records the diagnostics."""
+        n_heads = self.target_qvalue_network_params.batch_size[0]
+        heads = random_heads(n_heads, self.num_min, next_obs.device)
+        q_rl = self._target_q(next_obs, a_rl, heads)
+        online = self._online_weight(tensordict)
+        if self.rule == "none":
+            self._record(q_rl, None, torch.zeros_like(q_rl, dtype=torch.bool), online)
+            return q_rl
+        q_mu = self._target_q(next_obs, self._mu(next_obs), heads)
+        demo_w = None if online is None else 1.0 - online
+        q_ref, ref_w = self._reference_side(next_obs, q_mu, demo_w, heads)
+        use_ref, q_ref_cmp = select_reference(
+            self.rule, q_rl, q_ref, rl_weight=online, ref_weight=ref_w, beta=self.beta
+        )
+        self._record(q_rl, q_ref_cmp, use_ref, online)
+        return torch.where(use_ref, q_mu, q_rl)
+
+    def _record(self, q_rl, q_ref_cmp, use_ref, online) -> None:
+        """Detached means over the online rows (the rows whose targets the comparison decides)."""
+        self._last_bootstrap = {
+            "bootstrap_ref_selected": masked_mean(use_ref.float(), online).detach(),
+            "bootstrap_q_rl": masked_mean(q_rl, online).detach(),
+        }
+        if q_ref_cmp is not None:
+            self._last_bootstrap["bootstrap_q_ref"] = masked_mean(q_ref_cmp, online).detach()
+
+    def _add_diagnostics(self, out: TensorDictBase, target: torch.Tensor, tensordict: TensorDictBase) -> None:
+        """Write the bootstrap diagnostics and the mean target into the loss output."""
+        for key, value in self._last_bootstrap.items():
+            out.set(key, value)
+        out.set("target_value_mean", masked_mean(target.detach(), self._online_weight(tensordict)))
