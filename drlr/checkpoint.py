@@ -35,7 +35,11 @@ def _write_text_atomic(path: Path, text: str) -> None:
 
 def rng_state() -> dict[str, Any]:
     """Python, NumPy and torch generator states."""
-    return {"python": random.getstate(), "numpy": np.random.get_state(), "torch": torch.get_rng_state()}
+    return {
+        "python": random.getstate(),
+        "numpy": np.random.get_state(),
+        "torch": torch.get_rng_state(),
+    }
 
 
 def set_rng_state(state: dict[str, Any]) -> None:
@@ -44,7 +48,13 @@ def set_rng_state(state: dict[str, Any]) -> None:
     torch.set_rng_state(state["torch"])
 
 
-def save_checkpoint(run_dir: str | os.PathLike, frames: int, state: dict[str, Any], replay: Any = None, keep: int = 2) -> Path:
+def save_checkpoint(
+    run_dir: str | os.PathLike,
+    frames: int,
+    state: dict[str, Any],
+    replay: Any = None,
+    keep: int = 2,
+) -> Path:
     """Write ``ckpt-<frames>`` atomically, point ``latest`` at it, prune old ones."""
     root = Path(run_dir) / "checkpoints"
     root.mkdir(parents=True, exist_ok=True)
@@ -59,7 +69,9 @@ def save_checkpoint(run_dir: str | os.PathLike, frames: int, state: dict[str, An
     shutil.rmtree(final, ignore_errors=True)
     os.replace(tmp, final)
     _write_text_atomic(root / LATEST, name)
-    for old in sorted(p for p in root.glob("ckpt-*") if p.is_dir() and not p.name.endswith(".tmp"))[:-keep]:
+    for old in sorted(p for p in root.glob("ckpt-*") if p.is_dir() and not p.name.endswith(".tmp"))[
+        :-keep
+    ]:
         if old.name != name:
             shutil.rmtree(old, ignore_errors=True)
     return final
@@ -73,10 +85,14 @@ def latest_checkpoint(path: str | os.PathLike) -> Path:
     root = p / "checkpoints"
     latest = root / LATEST
     if not latest.exists():
-        raise DrlrError(f"{path}: no checkpoint found (expected {latest}); pass a run dir written by `drlr train`")
+        raise DrlrError(
+            f"{path}: no checkpoint found (expected {latest}); pass a run dir written by `drlr train`"
+        )
     ckpt = root / latest.read_text().strip()
     if not (ckpt / "state.pt").exists():
-        raise DrlrError(f"{ckpt}: the checkpoint is incomplete; remove {latest} to fall back to an older one")
+        raise DrlrError(
+            f"{ckpt}: the checkpoint is incomplete; remove {latest} to fall back to an older one"
+        )
     return ckpt
 
 
@@ -84,4 +100,6 @@ def load_state(ckpt: Path) -> dict[str, Any]:
     try:
         return torch.load(ckpt / "state.pt", weights_only=False, map_location="cpu")
     except Exception as exc:
-        raise DrlrError(f"{ckpt}/state.pt: cannot read the checkpoint ({type(exc).__name__}: {exc})") from exc
+        raise DrlrError(
+            f"{ckpt}/state.pt: cannot read the checkpoint ({type(exc).__name__}: {exc})"
+        ) from exc

@@ -41,7 +41,9 @@ def write_video(frames: list[np.ndarray], path: str | os.PathLike, fps: int = 30
     return path
 
 
-def _episode_metrics(rollout: TensorDictBase, env: EnvBase, success_on_termination: bool) -> dict[str, float]:
+def _episode_metrics(
+    rollout: TensorDictBase, env: EnvBase, success_on_termination: bool
+) -> dict[str, float]:
     nxt = rollout["next"]
     out = {"return": float(nxt["reward"].sum()), "episode_length": float(rollout.shape[-1])}
     if "success" in nxt.keys():
@@ -79,7 +81,14 @@ def evaluate(
             td = env.reset()
             if record:
                 frames.append(render_frame(env))
-            rollout = env.rollout(steps, policy, break_when_any_done=True, auto_reset=False, tensordict=td, callback=callback)
+            rollout = env.rollout(
+                steps,
+                policy,
+                break_when_any_done=True,
+                auto_reset=False,
+                tensordict=td,
+                callback=callback,
+            )
             rollout = rollout.reshape(-1) if rollout.batch_dims > 1 else rollout
             per_episode.append(_episode_metrics(rollout, env, success_on_termination))
             rollouts.append(rollout)
@@ -91,4 +100,6 @@ def evaluate(
 
 
 def format_metrics(metrics: Mapping[str, Any]) -> str:
-    return "  ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in metrics.items())
+    return "  ".join(
+        f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in metrics.items()
+    )

@@ -26,7 +26,10 @@ BACKENDS = ("csv", "tensorboard", "wandb")
 
 
 def _wandb_host() -> str:
-    return urlparse(os.environ.get("WANDB_BASE_URL", "https://api.wandb.ai")).hostname or "api.wandb.ai"
+    return (
+        urlparse(os.environ.get("WANDB_BASE_URL", "https://api.wandb.ai")).hostname
+        or "api.wandb.ai"
+    )
 
 
 def _has_wandb_key(host: str) -> bool:
@@ -49,7 +52,9 @@ def _reachable(host: str, timeout: float = 2.0) -> bool:
 def wandb_mode(mode: str) -> str:
     """Resolve ``auto`` to ``online`` or ``offline``; pass ``online``/``offline``/``disabled`` through."""
     if mode not in ("auto", "online", "offline", "disabled"):
-        raise DrlrError(f"logger.wandb.mode must be auto, online, offline or disabled, got {mode!r}")
+        raise DrlrError(
+            f"logger.wandb.mode must be auto, online, offline or disabled, got {mode!r}"
+        )
     if mode != "auto":
         return mode
     host = _wandb_host()
@@ -109,7 +114,13 @@ class MultiLogger(Logger):
         return f"MultiLogger({', '.join(self.loggers)})"
 
 
-def make_logger(logger_cfg: Mapping[str, Any], run_dir: str | os.PathLike, exp_name: str, run_id: str | None = None, config: Mapping[str, Any] | None = None) -> MultiLogger:
+def make_logger(
+    logger_cfg: Mapping[str, Any],
+    run_dir: str | os.PathLike,
+    exp_name: str,
+    run_id: str | None = None,
+    config: Mapping[str, Any] | None = None,
+) -> MultiLogger:
     """Build the run's loggers under ``run_dir``; ``run_id`` resumes a W&B run."""
     run_dir = Path(run_dir)
     loggers: dict[str, Logger] = {}
@@ -119,13 +130,23 @@ def make_logger(logger_cfg: Mapping[str, Any], run_dir: str | os.PathLike, exp_n
         elif backend == "tensorboard":
             loggers["tensorboard"] = TensorboardLogger(exp_name="tensorboard", log_dir=str(run_dir))
         elif backend == "wandb":
-            loggers.update(_wandb_logger(logger_cfg.get("wandb", {}), run_dir, exp_name, run_id, config))
+            loggers.update(
+                _wandb_logger(logger_cfg.get("wandb", {}), run_dir, exp_name, run_id, config)
+            )
         else:
-            raise DrlrError(f"unknown logger backend {backend!r}: choose from {', '.join(BACKENDS)}")
+            raise DrlrError(
+                f"unknown logger backend {backend!r}: choose from {', '.join(BACKENDS)}"
+            )
     return MultiLogger(loggers, exp_name=exp_name, log_dir=str(run_dir))
 
 
-def _wandb_logger(wandb_cfg: Mapping[str, Any], run_dir: Path, exp_name: str, run_id: str | None, config: Mapping[str, Any] | None) -> dict[str, Logger]:
+def _wandb_logger(
+    wandb_cfg: Mapping[str, Any],
+    run_dir: Path,
+    exp_name: str,
+    run_id: str | None,
+    config: Mapping[str, Any] | None,
+) -> dict[str, Logger]:
     mode = wandb_mode(wandb_cfg.get("mode", "auto"))
     if mode == "disabled":
         return {}

@@ -44,7 +44,9 @@ class NetConfig:
 def _activation(name: str) -> type[nn.Module]:
     cls = getattr(nn, name, None)
     if not (isinstance(cls, type) and issubclass(cls, nn.Module)):
-        raise ValueError(f"unknown activation {name!r}: use a torch.nn class name such as ReLU or Tanh")
+        raise ValueError(
+            f"unknown activation {name!r}: use a torch.nn class name such as ReLU or Tanh"
+        )
     return cls
 
 
@@ -84,7 +86,9 @@ def _action_bounds(action_spec: Bounded) -> tuple[torch.Tensor, torch.Tensor]:
     return space.low, space.high
 
 
-def make_sac_actor(obs_dim: int, action_spec: Bounded, cfg: NetConfig | None = None) -> ProbabilisticActor:
+def make_sac_actor(
+    obs_dim: int, action_spec: Bounded, cfg: NetConfig | None = None
+) -> ProbabilisticActor:
     """SAC policy pi(a|s): tanh-squashed Gaussian, log-std bounded by TorchRL's ``NormalParamExtractor``."""
     cfg = cfg or NetConfig()
     act_dim = action_spec.shape[-1]
@@ -112,7 +116,9 @@ class _ScaledTanh(nn.Module):
         return self.center + self.half_range * torch.tanh(x)
 
 
-def make_deterministic_actor(obs_dim: int, action_spec: Bounded, cfg: NetConfig | None = None) -> Actor:
+def make_deterministic_actor(
+    obs_dim: int, action_spec: Bounded, cfg: NetConfig | None = None
+) -> Actor:
     """Deterministic policy mu(s) in the action box (TD3 actor, BC / TD3+BC reference policy)."""
     cfg = cfg or NetConfig()
     low, high = _action_bounds(action_spec)

@@ -25,7 +25,13 @@ class AlgorithmStepper(OptimizationStepper):
 
     updates_replay_priority = True
 
-    def __init__(self, algorithm: Algorithm, sampler: MixedSampler, grad_clip: float | None, demos_in_loss: bool) -> None:
+    def __init__(
+        self,
+        algorithm: Algorithm,
+        sampler: MixedSampler,
+        grad_clip: float | None,
+        demos_in_loss: bool,
+    ) -> None:
         self.algorithm = algorithm
         self.sampler = sampler
         self.grad_clip = grad_clip
@@ -42,7 +48,11 @@ class AlgorithmStepper(OptimizationStepper):
     def step(self, trainer: Trainer, sub_batch: TensorDictBase) -> TensorDictBase:
         batch = self._loss_batch(sub_batch)
         losses = self.algorithm.loss(batch)
-        active = [g for g in self.algorithm.optimizers.values() if self.optimizer_step_count % g.interval == 0]
+        active = [
+            g
+            for g in self.algorithm.optimizers.values()
+            if self.optimizer_step_count % g.interval == 0
+        ]
         total = sum(losses[k] for g in active for k in g.loss_keys)
         total.backward()
         self._finite = self._finite & torch.isfinite(total.detach())
@@ -50,7 +60,9 @@ class AlgorithmStepper(OptimizationStepper):
         for name, group in self.algorithm.optimizers.items():
             if group in active:
                 if self.grad_clip:
-                    out[f"grad_norm_{name}"] = torch.nn.utils.clip_grad_norm_(group.params, self.grad_clip)
+                    out[f"grad_norm_{name}"] = torch.nn.utils.clip_grad_norm_(
+                        group.params, self.grad_clip
+                    )
                 group.optimizer.step()
         for group in self.algorithm.optimizers.values():
             group.optimizer.zero_grad(set_to_none=True)
@@ -72,7 +84,9 @@ class AlgorithmStepper(OptimizationStepper):
     def state_dict(self) -> dict:
         return {
             "optimizer_step_count": self.optimizer_step_count,
-            "optimizers": {k: g.optimizer.state_dict() for k, g in self.algorithm.optimizers.items()},
+            "optimizers": {
+                k: g.optimizer.state_dict() for k, g in self.algorithm.optimizers.items()
+            },
         }
 
     def load_state_dict(self, state_dict: dict) -> None:

@@ -1,0 +1,38 @@
+# drlr train: the root config. Every key is documented here or in its group's yaml.
+# Override any key on the command line: `drlr train env=bucket_loading algo=drlr seed=11`.
+defaults:
+  - env: pendulum           # task: a gymnasium Box task or a project task (configs/env/)
+  - algo: sac               # method (configs/algo/)
+  - collector: single       # single | multisync | multiasync (configs/collector/)
+  - logger: default         # csv + W&B (offline without an account or network)
+  - optional ref: bc        # how a reference policy is trained when the algo needs one (configs/ref/)
+  - _self_
+
+seed: 0                     # seeds torch, numpy, python, the collector's envs (+ worker index)
+total_frames: 6000          # env frames to collect in the whole run
+init_random_frames: 1000    # first frames from a uniform random policy; no updates before them
+run_dir: null               # where logs and checkpoints go; null = runs/<env>-<algo>-s<seed>-<time>
+resume: null                # a run dir to continue (same run id, same step counter)
+log_interval: 1000          # frames between two logs of the same training metric
+progress: true              # tqdm progress bar (frames, frames/s, last evaluation return)
+
+demos:
+  path: null                # Minari dataset folder or .npz; null = the task's shipped demos, if any
+  prefill_replay: 0         # copy the first N demo transitions into online replay (authors' code: 128)
+
+reference:
+  checkpoint: null          # reference policy file (drlr ref train); null = train one at start
+
+replay:
+  capacity: null            # online replay size; null = env.task_defaults.replay_capacity, else 1e6
+  alpha: 0.0                # prioritisation exponent (0 = uniform sampling)
+  beta: 0.4                 # importance-sampling exponent of prioritized replay
+
+eval:
+  interval: 2000            # frames between evaluations (and at the end)
+  episodes: 5               # evaluation episodes (deterministic policy)
+  video: false              # write an mp4 of the first episode (and upload it to W&B)
+
+checkpoint:
+  interval: 2000            # frames between checkpoints (and at the end)
+  keep: 2                   # checkpoints kept on disk

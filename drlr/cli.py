@@ -1,0 +1,248 @@
+"""The ``drlr`` command.
+
+::
+
+    drlr train [hydra overrides]                 train (default: SAC on Pendulum-v1, a few minutes)
+    drlr eval checkpoint=<run dir> [episodes=N video=true policy=rl|hybrid]
+    drlr demos record env=<task> n=10 [out=<dir> noise=0.1 quality=expert seed=0 env.<key>=...]
+    drlr expert env=<task> [episodes=50 noise=0 seed=0 video=<file.mp4> env.<key>=...]
+    drlr ref train env=<task> demos=<dataset> [ref=bc|td3bc out=<file> seed=0]
+
+Errors in the input (unknown keys, bad files, bad values) end with one line on stderr and exit
+status 2; nothing already on disk is modified.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import os
+import sys
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import yaml
+
+from drlr import DrlrError, __version__
+
+EXIT_BAD_INPUT = 2
+
+
+def parse_pairs(
+    args: Sequence[str], allowed: dict[str, Any], command: str
+) -> tuple[dict[str, Any], list[str]]:
+    """``key=value`` arguments -> (values for ``allowed`` keys, pass-through ``env.*`` overrides)."""
+    values, env_overrides = dict(allowed), []
+    for arg in args:
+        key, sep, raw = arg.partition("=")
+        if not sep:
+            raise DrlrError(f"drlr {command}: bad argument {arg!r}: use key=value")
+        if key.startswith("env."):
+            env_overrides.append(arg)
+        elif key in allowed:
+            values[key] = yaml.safe_load(raw) if raw else None
+        else:
+            raise DrlrError(
+                f"drlr {command}: unknown key {key!r}; known keys: {', '.join(sorted(allowed))}, env.<key>"
+            )
+    return values, env_overrides
+
+
+def _env_config(env: str | None, env_overrides: list[str], command: str) -> dict[str, Any]:
+    from drlr.config import compose
+    from drlr.trainer import plain
+
+    if not env:
+        raise DrlrError(f"drlr {command}: env=<task> is required (e.g. env=bucket_loading)")
+    return plain(compose([f"env={env}", *env_overrides]).env)
+
+
+def cmd_train(args: Sequence[str]) -> int:
+    from drlr.config import compose
+    from drlr.trainer import TrainingRun
+
+    cfg = compose(args)
+    run = TrainingRun(cfg, resume=cfg.get("resume"))
+    print(f"drlr: run directory {run.run_dir}", flush=True)
+    result = run.train()
+    from drlr.evaluation import format_metrics
+
+    print(
+        f"drlr: finished at {result['frames']} frames; last evaluation: {format_metrics(result['eval'])}"
+    )
+    print(f"drlr: logs in {run.run_dir} (metrics/, wandb/), checkpoint {result['checkpoint']}")
+    return 0
+
+
+def cmd_eval(args: Sequence[str]) -> int:
+    from drlr.evaluation import format_metrics
+    from drlr.inference import evaluate_checkpoint
+
+    opts, env_overrides = parse_pairs(
+        args,
+        {"checkpoint": None, "episodes": 5, "video": False, "policy": None, "seed": None},
+        "eval",
+    )
+    if env_overrides:
+        raise DrlrError(
+            "drlr eval: env.* overrides are not accepted; the checkpoint's env config is used"
+        )
+    if not opts["checkpoint"]:
+        raise DrlrError("drlr eval: checkpoint=<run dir or checkpoint dir> is required")
+    metrics, video = evaluate_checkpoint(
+        str(opts["checkpoint"]), int(opts["episodes"]), opts["video"], opts["policy"], opts["seed"]
+    )
+    print(format_metrics(metrics))
+    if video:
+        print(f"drlr: video written to {video}")
+    return 0
+
+
+def cmd_demos(args: Sequence[str]) -> int:
+    from drlr.demos import record_demos
+
+    if not args or args[0] != "record":
+        raise DrlrError("drlr demos: use `drlr demos record env=<task> n=<episodes> [out=<dir>]`")
+    allowed = {
+        "env": None,
+        "n": 10,
+        "out": None,
+        "noise": 0.0,
+        "quality": None,
+        "seed": 0,
+        "max_frames": 200_000,
+    }
+    opts, env_overrides = parse_pairs(args[1:], allowed, "demos record")
+    env_cfg = _env_config(opts["env"], env_overrides, "demos record")
+    expert_kwargs = {"noise": float(opts["noise"])}
+    if opts["quality"] is not None:
+        expert_kwargs["quality"] = opts["quality"]
+    out = (
+        opts["out"]
+        or f"demos/{env_cfg['name']}-{opts['quality'] or 'expert'}-n{opts['n']}-s{opts['seed']}"
+    )
+    path, episodes = record_demos(
+        env_cfg, int(opts["n"]), out, int(opts["seed"]), int(opts["max_frames"]), **expert_kwargs
+    )
+    returns = [float(ep["next", "reward"].sum()) for ep in episodes]
+    steps = sum(ep.shape[0] for ep in episodes)
+    print(
+        f"drlr: wrote {len(episodes)} episodes ({steps} transitions, mean return {sum(returns) / len(returns):.4g}) to {path}"
+    )
+    return 0
+
+
+def cmd_expert(args: Sequence[str]) -> int:
+    from drlr.demos import make_expert
+    from drlr.envs import make_env
+    from drlr.evaluation import evaluate, format_metrics
+
+    allowed = {"env": None, "episodes": 50, "noise": 0.0, "quality": None, "seed": 0, "video": None}
+    opts, env_overrides = parse_pairs(args, allowed, "expert")
+    env_cfg = _env_config(opts["env"], env_overrides, "expert")
+    kwargs = {"noise": float(opts["noise"]), "seed": int(opts["seed"])}
+    if opts["quality"] is not None:
+        kwargs["quality"] = opts["quality"]
+    expert = make_expert(env_cfg, **kwargs)
+    env = make_env(env_cfg, seed=int(opts["seed"]), render=opts["video"] is not None)
+    try:
+        metrics, _ = evaluate(
+            expert,
+            env,
+            int(opts["episodes"]),
+            success_on_termination=bool(env_cfg.get("success_on_termination")),
+            video_path=opts["video"],
+        )
+    finally:
+        env.close()
+    print(
+        f"expert on {env_cfg['name']} over {opts['episodes']} episodes: {format_metrics(metrics)}"
+    )
+    if opts["video"]:
+        print(f"drlr: video written to {opts['video']}")
+    return 0
+
+
+def cmd_ref(args: Sequence[str]) -> int:
+    from drlr.reference_cli import train_reference_command
+
+    if not args or args[0] != "train":
+        raise DrlrError(
+            "drlr ref: use `drlr ref train env=<task> demos=<dataset> [ref=bc|td3bc out=<file>]`"
+        )
+    allowed = {"env": None, "demos": None, "ref": "bc", "out": None, "seed": 0}
+    opts, overrides = parse_pairs(args[1:], allowed, "ref train")
+    path, summary = train_reference_command(opts, overrides)
+    print(f"drlr: reference policy written to {path} ({summary})")
+    return 0
+
+
+COMMANDS: dict[str, tuple[Callable[[Sequence[str]], int], str]] = {
+    "train": (
+        cmd_train,
+        "train an agent: drlr train [hydra overrides, e.g. env=bucket_loading algo=drlr]",
+    ),
+    "eval": (
+        cmd_eval,
+        "evaluate a checkpoint: drlr eval checkpoint=<run dir> [episodes=N video=true]",
+    ),
+    "demos": (
+        cmd_demos,
+        "record expert demos: drlr demos record env=<task> n=10 [out=<dir> noise=0.1]",
+    ),
+    "expert": (
+        cmd_expert,
+        "evaluate a task's scripted expert: drlr expert env=<task> [episodes=50 video=<mp4>]",
+    ),
+    "ref": (
+        cmd_ref,
+        "train a reference policy: drlr ref train env=<task> demos=<dataset> [ref=bc|td3bc]",
+    ),
+}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="drlr",
+        description="Reinforcement learning from a few demonstrations (DRLR, IBRL, RLPD) on TorchRL.",
+    )
+    parser.add_argument("--version", action="version", version=f"drlr {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name, (_, help_text) in COMMANDS.items():
+        p = sub.add_parser(name, help=help_text, description=help_text, add_help=True)
+        p.add_argument(
+            "args", nargs=argparse.REMAINDER, help="key=value arguments / Hydra overrides"
+        )
+    return parser
+
+
+def _quiet_libraries() -> None:
+    os.environ.setdefault("WANDB_SILENT", "true")
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    logging.getLogger("torchrl").setLevel(logging.WARNING)
+    import warnings
+
+    warnings.filterwarnings("ignore", category=FutureWarning)
+    warnings.filterwarnings("ignore", category=DeprecationWarning)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    ns = parser.parse_args(argv)
+    if ns.command is None:
+        parser.print_help()
+        return EXIT_BAD_INPUT
+    _quiet_libraries()
+    handler = COMMANDS[ns.command][0]
+    try:
+        return handler(ns.args)
+    except DrlrError as exc:
+        print(f"drlr {ns.command}: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        print(f"drlr {ns.command}: interrupted; resume with resume=<run dir>", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,74 @@
+"""Compose the run config from the packaged Hydra config tree and command-line overrides.
+
+The tree lives in :mod:`drlr.configs` (``train.yaml`` plus the groups ``env/``, ``algo/``,
+``collector/``, ``logger/``, ``ref/``). Overrides use Hydra's syntax (``algo=drlr``,
+``collector.num_workers=4``, ``+algo.new_key=1`` to add a key). Unknown keys and groups raise a
+:class:`~drlr.DrlrError` with one line naming the key. ``resume=<run dir>`` starts from the config
+saved in that run and applies the other overrides on top of it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import yaml
+from omegaconf import DictConfig, OmegaConf
+from omegaconf.errors import OmegaConfBaseException
+
+from drlr import DrlrError
+
+
+def _first_line(exc: BaseException) -> str:
+    text = str(exc).strip().splitlines()
+    return text[0] if text else type(exc).__name__
+
+
+def compose(overrides: Sequence[str] = (), config_name: str = "train") -> DictConfig:
+    """The resolved config for ``overrides`` (Hydra override strings)."""
+    from hydra import compose as hydra_compose
+    from hydra import initialize_config_module
+    from hydra.core.global_hydra import GlobalHydra
+    from hydra.errors import HydraException
+
+    overrides = list(overrides)
+    resume = next((o.split("=", 1)[1] for o in overrides if o.startswith("resume=")), None)
+    if resume:
+        return _resume_config(resume, [o for o in overrides if not o.startswith("resume=")])
+    GlobalHydra.instance().clear()
+    try:
+        with initialize_config_module("drlr.configs", version_base=None):
+            cfg = hydra_compose(config_name=config_name, overrides=overrides)
+    except (HydraException, OmegaConfBaseException) as exc:
+        raise DrlrError(f"bad config override: {_first_line(exc)}") from exc
+    finally:
+        GlobalHydra.instance().clear()
+    OmegaConf.set_struct(cfg, True)
+    return cfg
+
+
+def _resume_config(run_dir: str, overrides: list[str]) -> DictConfig:
+    path = Path(run_dir) / "config.yaml"
+    if not path.exists():
+        raise DrlrError(
+            f"resume={run_dir}: no config.yaml there; pass a run dir written by `drlr train`"
+        )
+    cfg = OmegaConf.load(path)
+    OmegaConf.set_struct(cfg, True)
+    for override in overrides:
+        key, sep, value = override.partition("=")
+        if not sep:
+            raise DrlrError(f"bad override {override!r}: use key=value")
+        if "." not in key and key in ("env", "algo", "collector", "logger", "ref"):
+            raise DrlrError(
+                f"resume: the group {key!r} cannot change when resuming; start a new run instead"
+            )
+        try:
+            OmegaConf.update(
+                cfg, key.lstrip("+"), yaml.safe_load(value), force_add=key.startswith("+")
+            )
+        except OmegaConfBaseException as exc:
+            raise DrlrError(f"bad config override {override!r}: {_first_line(exc)}") from exc
+    with OmegaConf.read_write(cfg):
+        cfg.resume = run_dir
+    return cfg

@@ -1,0 +1,121 @@
+"""Record scripted-expert demonstrations through a TorchRL collector into a Minari dataset.
+
+``record_demos`` runs the task's scripted expert (:data:`drlr.envs.PROJECT_EXPERTS`) in a
+``Collector``, cuts the collected frames into complete episodes (per sub-env, at ``done``) and
+writes the first ``n`` of them with :func:`drlr.data.write_minari`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import torch
+from tensordict import TensorDictBase
+from tensordict.nn import TensorDictModuleBase
+from torchrl.collectors import Collector
+
+from drlr import DrlrError
+from drlr.data import write_minari
+from drlr.envs import PROJECT_EXPERTS, EnvFactory, make_env, resolve
+
+
+def make_expert(env_cfg: Mapping[str, Any], **expert_kwargs: Any) -> TensorDictModuleBase:
+    """The task's scripted expert, built against one instance of the env."""
+    name = env_cfg["name"]
+    if name not in PROJECT_EXPERTS:
+        raise DrlrError(
+            f"no scripted expert for env={name}: experts exist for {', '.join(sorted(PROJECT_EXPERTS))}"
+        )
+    env = make_env(env_cfg)
+    try:
+        return resolve(PROJECT_EXPERTS[name])(env, **expert_kwargs)
+    finally:
+        env.close()
+
+
+class EpisodeSplitter:
+    """Accumulates collector batches ``[T]`` or ``[N, T]`` and emits complete episodes ``[T_ep]``."""
+
+    def __init__(self) -> None:
+        self.pending: dict[int, list[TensorDictBase]] = {}
+        self.episodes: list[TensorDictBase] = []
+
+    def add(self, batch: TensorDictBase) -> None:
+        batch = batch.unsqueeze(0) if batch.batch_dims == 1 else batch.reshape(-1, batch.shape[-1])
+        for i in range(batch.shape[0]):
+            row = batch[i]
+            ends = row["next", "done"].reshape(-1).nonzero().reshape(-1).tolist()
+            start = 0
+            for end in ends:
+                self.episodes.append(torch.cat([*self.pending.pop(i, []), row[start : end + 1]], 0))
+                start = end + 1
+            if start < row.shape[0]:
+                self.pending.setdefault(i, []).append(row[start:])
+
+
+def collect_episodes(
+    env_cfg: Mapping[str, Any], policy: TensorDictModuleBase, n: int, seed: int, max_frames: int
+) -> list[TensorDictBase]:
+    """Run ``policy`` in a collector until ``n`` complete episodes exist (at most ``max_frames``)."""
+    num_envs = int(env_cfg.get("num_envs", 1))
+    collector = Collector(
+        EnvFactory(env_cfg, num_envs=num_envs, seed=seed),
+        policy,
+        frames_per_batch=max(200, 50 * num_envs),
+        total_frames=max_frames,
+        auto_register_policy_transforms=False,
+    )
+    collector.set_seed(seed)
+    splitter = EpisodeSplitter()
+    try:
+        for batch in collector:
+            splitter.add(batch)
+            if len(splitter.episodes) >= n:
+                break
+    finally:
+        collector.shutdown()
+    if len(splitter.episodes) < n:
+        raise DrlrError(
+            f"only {len(splitter.episodes)} of {n} episodes finished within {max_frames} frames; raise max_frames"
+        )
+    return splitter.episodes[:n]
+
+
+def record_demos(
+    env_cfg: Mapping[str, Any],
+    n: int,
+    out: str | Path,
+    seed: int = 0,
+    max_frames: int = 200_000,
+    **expert_kwargs: Any,
+) -> tuple[Path, list[TensorDictBase]]:
+    """Record ``n`` expert episodes of ``env_cfg`` into a Minari dataset at ``out``."""
+    out = Path(out)
+    if out.exists() and any(out.iterdir()):
+        raise DrlrError(f"{out} already exists; choose another out=<path> or remove it")
+    expert = make_expert(env_cfg, seed=seed, **expert_kwargs)
+    episodes = collect_episodes(env_cfg, expert, n, seed, max_frames)
+    spec_env = make_env(env_cfg)
+    low, high = spec_env.action_spec_unbatched.space.low, spec_env.action_spec_unbatched.space.high
+    spec_env.close()
+    quality = expert_kwargs.get("quality", "expert")
+    metadata = {
+        "env": dict(env_cfg),
+        "expert": PROJECT_EXPERTS[env_cfg["name"]],
+        "expert_kwargs": expert_kwargs,
+        "seed": seed,
+    }
+    keep = (
+        "observation",
+        "action",
+        ("next", "observation"),
+        ("next", "reward"),
+        ("next", "terminated"),
+        ("next", "truncated"),
+        ("next", "done"),
+    )
+    episodes = [ep.select(*keep) for ep in episodes]
+    path = write_minari(out, episodes, f"drlr/{env_cfg['name']}/{quality}-v0", low, high, metadata)
+    return path, episodes

@@ -1,0 +1,213 @@
+"""Hooks of drlr's TorchRL ``Trainer``, in the order a collected batch meets them.
+
+- :class:`ReplayHook` (``batch_process``, ``process_optim_batch``): extends the online replay with
+  the collected transitions; samples the mixed online + demo batch for each gradient step.
+- :class:`CollectionLogHook` (``pre_steps_log``): episode returns and lengths finished in the
+  batch, acting selection diagnostics, replay size, frames per second.
+- :class:`RoundEndHook` (``post_steps``): non-finite loss check, then weight sync to the workers.
+- :class:`EvalCheckpointHook` (``post_steps_log``): periodic evaluation (+ video, Q-return bias),
+  training diagnostics and periodic atomic checkpoints.
+- :class:`ProgressHook` (``post_steps_log``): a tqdm bar with frames, frames/s and the last
+  evaluation return.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from typing import Any
+
+import torch
+from tensordict import TensorDictBase
+from torchrl.collectors import BaseCollector
+from torchrl.data import TensorDictPrioritizedReplayBuffer
+from torchrl.trainers import Trainer, TrainerHookBase
+
+from drlr.data import MixedSampler, as_transitions
+from drlr.updates import AlgorithmStepper
+
+ACTING_KEYS = {
+    "ref_selected": "acting/ref_selected",
+    "q_ref": "acting/q_ref",
+    "q_rl": "acting/q_rl",
+}
+
+
+class ReplayHook(TrainerHookBase):
+    """Online replay writes and mixed-batch sampling."""
+
+    def __init__(self, replay: TensorDictPrioritizedReplayBuffer, sampler: MixedSampler) -> None:
+        self.replay, self.sampler = replay, sampler
+
+    def extend(self, batch: TensorDictBase) -> TensorDictBase:
+        self.replay.extend(as_transitions(batch))
+        return batch
+
+    def sample(self, batch: TensorDictBase) -> TensorDictBase:
+        return self.sampler.sample()
+
+    def state_dict(self) -> dict:
+        return {}
+
+    def load_state_dict(self, state_dict: dict) -> None:
+        return None
+
+    def register(self, trainer: Trainer, name: str = "replay") -> None:
+        trainer.register_op("batch_process", self.extend)
+        trainer.register_op("process_optim_batch", self.sample)
+        trainer.register_module(name, self)
+
+
+def collection_metrics(batch: TensorDictBase, replay_size: int) -> dict[str, Any]:
+    """Metrics of a collected batch (episodes that ended in it, acting diagnostics)."""
+    flat = batch.reshape(-1)
+    out: dict[str, Any] = {"replay/size": replay_size}
+    done = flat["next", "done"].reshape(-1)
+    if done.any():
+        out["train/episode_return"] = flat["next", "episode_reward"].reshape(-1)[done].mean()
+        out["train/episode_length"] = flat["next", "step_count"].reshape(-1)[done].float().mean()
+        if ("next", "success") in flat.keys(True):
+            out["train/success"] = flat["next", "success"].reshape(-1)[done].float().mean()
+    for key, name in ACTING_KEYS.items():
+        if key in flat.keys():
+            out[name] = flat[key].float().mean()
+    return out
+
+
+class CollectionLogHook(TrainerHookBase):
+    """Logs :func:`collection_metrics` and the overall frames per second."""
+
+    def __init__(self, replay: TensorDictPrioritizedReplayBuffer) -> None:
+        self.replay = replay
+        self._t0, self._frames0 = time.perf_counter(), None
+
+    def __call__(self, batch: TensorDictBase) -> dict[str, Any]:
+        out = collection_metrics(batch, len(self.replay))
+        trainer = self._trainer
+        if self._frames0 is None:
+            self._frames0 = trainer.collected_frames - batch.numel()
+        elapsed = time.perf_counter() - self._t0
+        out["train/fps"] = (trainer.collected_frames - self._frames0) / max(elapsed, 1e-9)
+        return out
+
+    def state_dict(self) -> dict:
+        return {}
+
+    def load_state_dict(self, state_dict: dict) -> None:
+        return None
+
+    def register(self, trainer: Trainer, name: str = "collection_log") -> None:
+        self._trainer = trainer
+        trainer.register_op("pre_steps_log", self)
+
+
+class RoundEndHook(TrainerHookBase):
+    """After an update round: stop on non-finite losses, then push weights to the workers."""
+
+    def __init__(self, stepper: AlgorithmStepper, collector: BaseCollector) -> None:
+        self.stepper, self.collector = stepper, collector
+
+    def __call__(self) -> None:
+        self.stepper.check_finite(self._trainer.collected_frames)
+        self.collector.update_policy_weights_()
+
+    def state_dict(self) -> dict:
+        return {}
+
+    def load_state_dict(self, state_dict: dict) -> None:
+        return None
+
+    def register(self, trainer: Trainer, name: str = "round_end") -> None:
+        self._trainer = trainer
+        trainer.register_op("post_steps", self)
+
+
+class EvalCheckpointHook(TrainerHookBase):
+    """Every ``eval_interval`` frames: evaluate and log; every ``ckpt_interval`` frames: checkpoint.
+
+    ``evaluate(frames) -> dict`` and ``checkpoint(frames)`` are the run's own callables;
+    ``diagnostics() -> dict`` runs at the log interval.
+    """
+
+    def __init__(
+        self,
+        evaluate: Callable[[int], dict[str, float]],
+        checkpoint: Callable[[int], None],
+        diagnostics: Callable[[], dict[str, Any]],
+        eval_interval: int,
+        ckpt_interval: int,
+        log_interval: int,
+        start_frames: int = 0,
+    ) -> None:
+        self.evaluate, self.checkpoint, self.diagnostics = evaluate, checkpoint, diagnostics
+        self.eval_interval, self.ckpt_interval, self.log_interval = (
+            eval_interval,
+            ckpt_interval,
+            log_interval,
+        )
+        self.last_eval = self.last_ckpt = self.last_diag = start_frames
+        self.last_eval_return: float | None = None
+
+    def __call__(self, batch: TensorDictBase) -> dict[str, Any] | None:
+        frames = self._trainer.collected_frames
+        done = frames >= self._trainer.total_frames
+        out: dict[str, Any] = {}
+        if self.log_interval and frames - self.last_diag >= self.log_interval:
+            self.last_diag = frames
+            out.update(self.diagnostics())
+        if self.eval_interval and (frames - self.last_eval >= self.eval_interval or done):
+            self.last_eval = frames
+            metrics = self.evaluate(frames)
+            self.last_eval_return = metrics.get("eval/return")
+        if self.ckpt_interval and (frames - self.last_ckpt >= self.ckpt_interval or done):
+            self.last_ckpt = frames
+            self.checkpoint(frames)
+        return out or None
+
+    def state_dict(self) -> dict:
+        return {}
+
+    def load_state_dict(self, state_dict: dict) -> None:
+        return None
+
+    def register(self, trainer: Trainer, name: str = "eval_checkpoint") -> None:
+        self._trainer = trainer
+        trainer.register_op("post_steps_log", self)
+
+
+class ProgressHook(TrainerHookBase):
+    """A tqdm bar: frames, frames/s and the last evaluation return."""
+
+    def __init__(self, total: int, initial: int, eval_hook: EvalCheckpointHook) -> None:
+        from tqdm.auto import tqdm
+
+        self.bar = tqdm(total=total, initial=initial, unit="frames", dynamic_ncols=True)
+        self.eval_hook = eval_hook
+        self._last = initial
+
+    def __call__(self, batch: TensorDictBase) -> None:
+        frames = self._trainer.collected_frames
+        self.bar.update(frames - self._last)
+        self._last = frames
+        ret = self.eval_hook.last_eval_return
+        if ret is not None:
+            self.bar.set_postfix_str(f"eval return {ret:.4g}")
+        return None
+
+    def close(self) -> None:
+        self.bar.close()
+
+    def state_dict(self) -> dict:
+        return {}
+
+    def load_state_dict(self, state_dict: dict) -> None:
+        return None
+
+    def register(self, trainer: Trainer, name: str = "progress") -> None:
+        self._trainer = trainer
+        trainer.register_op("post_steps_log", self)
+        trainer.register_op("shutdown", self.close)
+
+
+def to_float(metrics: dict[str, Any]) -> dict[str, float]:
+    return {k: float(v) if isinstance(v, torch.Tensor) else v for k, v in metrics.items()}

@@ -1,0 +1,73 @@
+"""Load a trained agent from a checkpoint and evaluate it (``drlr eval``)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from omegaconf import OmegaConf
+
+from drlr import DrlrError
+from drlr.checkpoint import latest_checkpoint, load_state
+from drlr.envs import make_env
+from drlr.evaluation import evaluate
+from drlr.losses import Algorithm
+from drlr.trainer import build_algorithm, load_run_demos, plain, run_reference, seed_everything
+
+
+def load_agent(checkpoint: str | Path) -> tuple[Algorithm, Any, Path, dict[str, Any]]:
+    """(algorithm with trained weights, config, checkpoint dir, saved state) of a checkpoint."""
+    ckpt = latest_checkpoint(checkpoint)
+    state = load_state(ckpt)
+    cfg = OmegaConf.create(state["config"])
+    run_dir = ckpt.parent.parent
+    env = make_env(plain(cfg.env))
+    obs_dim, action_spec = env.observation_spec["observation"].shape[-1], env.action_spec_unbatched
+    env.close()
+    demos = load_run_demos(cfg, obs_dim, tuple(action_spec.shape))
+    reference = run_reference(cfg, run_dir, demos, obs_dim, action_spec)
+    algorithm = build_algorithm(cfg, obs_dim, action_spec, demos, reference)
+    algorithm.loss.load_state_dict(state["loss"])
+    algorithm.exploration_policy.load_state_dict(state["policy"])
+    return algorithm, cfg, ckpt, state
+
+
+def evaluate_checkpoint(
+    checkpoint: str,
+    episodes: int,
+    video: bool | str = False,
+    policy: str | None = None,
+    seed: int | None = None,
+) -> tuple[dict[str, float], Path | None]:
+    """Evaluation metrics of a checkpoint (and the video path when ``video`` is set)."""
+    algorithm, cfg, ckpt, state = load_agent(checkpoint)
+    acting = algorithm.eval_policy
+    if policy is not None:
+        policies = algorithm.extras.get("eval_policies", {"rl": algorithm.eval_policy})
+        if policy not in policies:
+            raise DrlrError(
+                f"policy={policy} is not available for algo={cfg.algo.name}: choose {', '.join(policies)}"
+            )
+        acting = policies[policy]
+    seed = int(cfg.seed) + 20_000 if seed is None else int(seed)
+    seed_everything(seed)
+    video_path = None
+    if video:
+        video_path = (
+            Path(video)
+            if isinstance(video, str)
+            else ckpt.parent.parent / "videos" / f"eval-{state['frames']:010d}-cli.mp4"
+        )
+    env = make_env(plain(cfg.env), seed=seed, render=video_path is not None)
+    try:
+        metrics, _ = evaluate(
+            acting,
+            env,
+            episodes,
+            success_on_termination=bool(cfg.env.get("success_on_termination", False)),
+            video_path=video_path,
+        )
+    finally:
+        env.close()
+    metrics = {"frames": state["frames"], **metrics}
+    return metrics, video_path

@@ -1,0 +1,349 @@
+"""Compose a training run from a resolved config and run it with TorchRL's ``Trainer``.
+
+The data walks: collector batch (actions from the exploration policy) -> online replay -> for each
+of ``utd * frames_per_batch`` gradient steps: mixed online + demo batch -> loss -> optimisers ->
+priorities -> target soft-update -> weight sync to the workers -> logging -> periodic evaluation ->
+periodic checkpoint. :class:`TrainingRun` builds every part; :func:`train` is the one-call API::
+
+    from drlr.config import compose
+    from drlr.trainer import train
+    result = train(compose(["env=pendulum", "total_frames=2000"]))
+    print(result["run_dir"], result["eval"])
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+import random
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from omegaconf import DictConfig, OmegaConf
+from torchrl.trainers import Trainer
+
+from drlr import DrlrError
+from drlr.checkpoint import latest_checkpoint, load_state, rng_state, save_checkpoint, set_rng_state
+from drlr.collectors import make_collector
+from drlr.data import DemoStorage, MixedSampler, fingerprint, load_demos, make_online_replay
+from drlr.envs import EnvFactory, make_env
+from drlr.evaluation import evaluate
+from drlr.hooks import (
+    CollectionLogHook,
+    EvalCheckpointHook,
+    ProgressHook,
+    ReplayHook,
+    RoundEndHook,
+    to_float,
+)
+from drlr.loggers import make_logger
+from drlr.losses import Algorithm, BuildContext, make_algorithm
+from drlr.updates import AlgorithmStepper
+
+DEFAULT_REPLAY_CAPACITY = 1_000_000
+
+
+def plain(cfg: Any) -> Any:
+    """A resolved OmegaConf node as plain Python containers."""
+    return OmegaConf.to_container(cfg, resolve=True) if isinstance(cfg, DictConfig) else cfg
+
+
+def seed_everything(seed: int) -> None:
+    random.seed(seed)
+    np.random.seed(seed)
+    torch.manual_seed(seed)
+
+
+def shipped_demos(env_name: str) -> Path | None:
+    """The demo dataset that ships with drlr for a task, if any."""
+    from importlib.resources import files
+
+    path = Path(str(files("drlr.envs"))) / "demos" / env_name
+    return path if path.exists() else None
+
+
+def needs_demos(cfg: DictConfig) -> bool:
+    algo = cfg.algo
+    return bool(
+        algo.get("uses_reference", False)
+        or algo.get("demo_batch_size", 0)
+        or cfg.demos.prefill_replay
+    )
+
+
+def resolve_demo_path(cfg: DictConfig) -> Path:
+    path = cfg.demos.path or shipped_demos(cfg.env.name)
+    if path is None:
+        raise DrlrError(
+            f"algo={cfg.algo.name} needs demonstrations and none ship for env={cfg.env.name}: "
+            "record some with `drlr demos record` and pass demos.path=<dataset>"
+        )
+    return Path(path)
+
+
+def load_run_demos(cfg: DictConfig, obs_dim: int, action_shape: tuple[int, ...]):
+    """The run's demo transitions, or None when the algorithm needs none."""
+    if not needs_demos(cfg):
+        return None
+    return load_demos(resolve_demo_path(cfg), (obs_dim,), action_shape)
+
+
+def run_reference(cfg: DictConfig, run_dir: Path, demos, obs_dim: int, action_spec):
+    """Load the reference policy (config path, else the run's own), or train and save one."""
+    if not cfg.algo.get("uses_reference", False):
+        return None
+    from drlr import reference as ref
+
+    fp = fingerprint(demos)
+    own = run_dir / "reference.pt"
+    path = cfg.reference.checkpoint or (own if own.exists() else None)
+    if path:
+        return ref.load_reference(path, obs_dim, action_spec, fingerprint=fp)
+    module = ref.train_reference(plain(cfg.ref), demos, obs_dim, action_spec, seed=int(cfg.seed))
+    ref.save_reference(own, module, plain(cfg.ref), fp, obs_dim, action_spec)
+    return module
+
+
+def build_algorithm(cfg: DictConfig, obs_dim: int, action_spec, demos, reference) -> Algorithm:
+    ctx = BuildContext(
+        task_defaults=plain(cfg.env.get("task_defaults") or {}),
+        demo_states=None if demos is None else demos["observation"],
+        reference=reference,
+    )
+    return make_algorithm(plain(cfg.algo), obs_dim, action_spec, ctx)
+
+
+class TrainingRun:
+    """Every part of one run, built from ``cfg`` (see the module docstring)."""
+
+    def __init__(self, cfg: DictConfig, resume: str | Path | None = None) -> None:
+        self.cfg = cfg
+        self.resume_state = load_state(latest_checkpoint(resume)) if resume else None
+        seed_everything(int(cfg.seed))
+        self.eval_env = make_env(
+            plain(cfg.env), seed=int(cfg.seed) + 10_000, render=bool(cfg.eval.video)
+        )
+        self.obs_dim = self.eval_env.observation_spec["observation"].shape[-1]
+        self.action_spec = self.eval_env.action_spec_unbatched
+        self.demos = load_run_demos(cfg, self.obs_dim, tuple(self.action_spec.shape))
+        self.run_dir = self._make_run_dir(resume)
+        self.reference = run_reference(
+            cfg, self.run_dir, self.demos, self.obs_dim, self.action_spec
+        )
+        self.algorithm = build_algorithm(
+            cfg, self.obs_dim, self.action_spec, self.demos, self.reference
+        )
+        self._build_data()
+        self._build_trainer()
+        if self.resume_state is not None:
+            self._restore(self.resume_state)
+
+    # ------------------------------------------------------------------------------------ parts
+
+    def _make_run_dir(self, resume: str | Path | None) -> Path:
+        if resume:
+            return Path(resume)
+        name = (
+            self.cfg.run_dir
+            or f"runs/{self.cfg.env.name}-{self.cfg.algo.name}-s{self.cfg.seed}-{dt.datetime.now():%Y%m%d-%H%M%S}"
+        )
+        run_dir = Path(name)
+        if (run_dir / "checkpoints").exists():
+            raise DrlrError(
+                f"{run_dir} already holds a run: resume it with resume={run_dir} or choose another run_dir"
+            )
+        run_dir.mkdir(parents=True, exist_ok=True)
+        OmegaConf.save(self.cfg, run_dir / "config.yaml")
+        return run_dir
+
+    def _replay_capacity(self) -> int:
+        cap = self.cfg.replay.capacity or (self.cfg.env.get("task_defaults") or {}).get(
+            "replay_capacity"
+        )
+        return int(cap or DEFAULT_REPLAY_CAPACITY)
+
+    def _build_data(self) -> None:
+        cfg = self.cfg
+        self.replay = make_online_replay(
+            self._replay_capacity(),
+            cfg.replay.alpha,
+            cfg.replay.beta,
+            self.run_dir / "replay_scratch",
+        )
+        self.demo_storage = None if self.demos is None else DemoStorage(self.demos)
+        if self.demo_storage is not None and cfg.demos.prefill_replay and self.resume_state is None:
+            self.replay.extend(self.demo_storage.demos[: int(cfg.demos.prefill_replay)].clone())
+        self.sampler = MixedSampler(
+            self.replay, self.demo_storage, cfg.algo.batch_size, cfg.algo.get("demo_batch_size", 0)
+        )
+
+    def _frames_done(self) -> int:
+        return 0 if self.resume_state is None else int(self.resume_state["frames"])
+
+    def _build_trainer(self) -> None:
+        cfg, done = self.cfg, self._frames_done()
+        if done >= cfg.total_frames:
+            raise DrlrError(
+                f"the run already has {done} frames >= total_frames={cfg.total_frames}: raise total_frames to continue"
+            )
+        env_fn = EnvFactory(
+            plain(cfg.env), num_envs=int(cfg.env.get("num_envs", 1)), seed=int(cfg.seed)
+        )
+        self.collector = make_collector(
+            plain(cfg.collector),
+            env_fn,
+            self.algorithm.exploration_policy,
+            total_frames=int(cfg.total_frames) - done,
+            init_random_frames=max(0, int(cfg.init_random_frames) - done),
+        )
+        self.collector.set_seed(int(cfg.seed) + done)
+        run_id = None if self.resume_state is None else self.resume_state.get("wandb_id")
+        exp_name = self.run_dir.name
+        self.logger = make_logger(
+            plain(cfg.logger), self.run_dir, exp_name, run_id=run_id, config=plain(cfg)
+        )
+        if self.resume_state is None:
+            self.logger.log_hparams(plain(cfg))
+        self.stepper = AlgorithmStepper(
+            self.algorithm,
+            self.sampler,
+            cfg.algo.get("grad_clip"),
+            bool(cfg.algo.get("demos_in_loss", False)),
+        )
+        fpb = int(cfg.collector.frames_per_batch)
+        self.trainer = Trainer(
+            collector=self.collector,
+            total_frames=int(cfg.total_frames),
+            frame_skip=1,
+            optim_steps_per_batch=max(1, round(float(cfg.algo.utd) * fpb)),
+            loss_module=self.algorithm.loss,
+            optimization_stepper=self.stepper,
+            logger=self.logger,
+            log_interval=int(cfg.log_interval),
+            progress_bar=False,
+            save_trainer_file=None,
+        )
+        self.trainer.collected_frames = done
+        ReplayHook(self.replay, self.sampler).register(self.trainer)
+        CollectionLogHook(self.replay).register(self.trainer)
+        RoundEndHook(self.stepper, self.collector).register(self.trainer)
+        self.eval_hook = EvalCheckpointHook(
+            self.run_evaluation,
+            self.save,
+            self.diagnostics,
+            int(cfg.eval.interval),
+            int(cfg.checkpoint.interval),
+            int(cfg.log_interval),
+            start_frames=done,
+        )
+        self.eval_hook.register(self.trainer)
+        if cfg.progress:
+            ProgressHook(int(cfg.total_frames), done, self.eval_hook).register(self.trainer)
+
+    # ------------------------------------------------------------------------- evaluation, diag
+
+    def run_evaluation(self, frames: int) -> dict[str, float]:
+        cfg = self.cfg
+        video = self.run_dir / "videos" / f"eval-{frames:010d}.mp4" if cfg.eval.video else None
+        metrics, rollouts = evaluate(
+            self.algorithm.eval_policy,
+            self.eval_env,
+            int(cfg.eval.episodes),
+            success_on_termination=bool(cfg.env.get("success_on_termination", False)),
+            video_path=video,
+        )
+        out = {f"eval/{k}": v for k, v in metrics.items()}
+        out.update(self._evaluation_diagnostics(rollouts))
+        for k, v in out.items():
+            self.logger.log_scalar(k, v, step=frames)
+        if video is not None:
+            self.logger.log_video_file("eval/video", video, step=frames)
+        self.last_eval = out
+        return out
+
+    def _evaluation_diagnostics(self, rollouts) -> dict[str, float]:
+        try:
+            from drlr.diagnostics import q_return_bias
+        except ImportError:
+            return {}
+        bias = [
+            float(q_return_bias(self.algorithm.loss, r, float(self.cfg.algo.gamma)))
+            for r in rollouts
+        ]
+        return {"eval/q_return_bias": float(np.mean(bias))}
+
+    def diagnostics(self) -> dict[str, Any]:
+        try:
+            from drlr.diagnostics import DemoGaussian, training_diagnostics
+        except ImportError:
+            return {}
+        if not hasattr(self, "_demo_gaussian"):
+            self._demo_gaussian = (
+                None if self.demos is None else DemoGaussian(self.demos["observation"])
+            )
+        if len(self.replay) == 0:
+            return {}
+        batch = self.sampler.sample()
+        return to_float(training_diagnostics(self.algorithm, batch, self._demo_gaussian))
+
+    # --------------------------------------------------------------------------- checkpointing
+
+    def state_dict(self, frames: int) -> dict[str, Any]:
+        return {
+            "frames": frames,
+            "optim_count": self.trainer._optim_count,
+            "loss": self.algorithm.loss.state_dict(),
+            "policy": self.algorithm.exploration_policy.state_dict(),
+            "stepper": self.stepper.state_dict(),
+            "rng": rng_state(),
+            "wandb_id": self.logger.run_id(),
+            "config": plain(self.cfg),
+            "demo_fingerprint": None if self.demos is None else fingerprint(self.demos),
+        }
+
+    def save(self, frames: int) -> Path:
+        path = save_checkpoint(
+            self.run_dir,
+            frames,
+            self.state_dict(frames),
+            self.replay,
+            keep=int(self.cfg.checkpoint.keep),
+        )
+        self.last_checkpoint = path
+        return path
+
+    def _restore(self, state: dict[str, Any]) -> None:
+        fp = None if self.demos is None else fingerprint(self.demos)
+        if state.get("demo_fingerprint") != fp:
+            raise DrlrError(
+                "the demo dataset differs from the one this run was trained with: pass the original demos.path"
+            )
+        self.algorithm.loss.load_state_dict(state["loss"])
+        self.algorithm.exploration_policy.load_state_dict(state["policy"])
+        self.stepper.load_state_dict(state["stepper"])
+        self.trainer._optim_count = state["optim_count"]
+        self.replay.loads(latest_checkpoint(self.run_dir) / "replay")
+        set_rng_state(state["rng"])
+
+    # ------------------------------------------------------------------------------------ run
+
+    def train(self) -> dict[str, Any]:
+        self.last_eval: dict[str, float] = {}
+        try:
+            self.trainer.train()
+        finally:
+            self.collector.shutdown()
+            self.logger.shutdown()
+            self.eval_env.close()
+        return {
+            "run_dir": str(self.run_dir),
+            "frames": self.trainer.collected_frames,
+            "eval": self.last_eval,
+            "checkpoint": str(getattr(self, "last_checkpoint", "")),
+        }
+
+
+def train(cfg: DictConfig) -> dict[str, Any]:
+    """Build and run a training run (``cfg.resume`` continues a saved run)."""
+    return TrainingRun(cfg, resume=cfg.get("resume")).train()
