@@ -54,7 +54,9 @@ def masked_mean(x: torch.Tensor, weight: torch.Tensor | None = None) -> torch.Te
     return (x * weight).sum() / weight.sum().clamp_min(1e-8)
 
 
-def min_over_heads(q: torch.Tensor, num_min: int = 2, heads: torch.Tensor | None = None) -> torch.Tensor:
+def min_over_heads(
+    q: torch.Tensor, num_min: int = 2, heads: torch.Tensor | None = None
+) -> torch.Tensor:
     """Target value of a critic ensemble: min over all heads when there are at most ``num_min``,
     else min over ``heads`` (indices) or a random subset of ``num_min`` heads (RED-Q / RLPD / IBRL).
 
@@ -68,7 +70,9 @@ def min_over_heads(q: torch.Tensor, num_min: int = 2, heads: torch.Tensor | None
     return q.min(0)[0]
 
 
-def random_heads(n: int, num_min: int = 2, device: torch.device | str | None = None) -> torch.Tensor | None:
+def random_heads(
+    n: int, num_min: int = 2, device: torch.device | str | None = None
+) -> torch.Tensor | None:
     """Indices of ``num_min`` distinct heads out of ``n`` (None when all heads are used)."""
     if n <= num_min:
         return None
@@ -143,7 +147,11 @@ def nearest_demo_states(
 
 
 def critic_values(
-    critic: nn.Module, params: TensorDictBase, obs_td: TensorDictBase, action: torch.Tensor, action_key="action"
+    critic: nn.Module,
+    params: TensorDictBase,
+    obs_td: TensorDictBase,
+    action: torch.Tensor,
+    action_key="action",
 ) -> torch.Tensor:
     """Q of every ensemble member: ``[N, *batch]`` (vmap over the stacked ``params``)."""
     td = obs_td.copy()
@@ -200,22 +208,37 @@ class ActionSelector(TensorDictModuleBase):
         if mode not in EVAL_MODES:
             raise DrlrError(f"unknown selector mode {mode!r}: choose one of {list(EVAL_MODES)}")
         if rule in DEMO_RULES and demo_states is None:
-            raise DrlrError(f"selection rule {rule!r} needs demo states: pass the demo observations")
+            raise DrlrError(
+                f"selection rule {rule!r} needs demo states: pass the demo observations"
+            )
         self.rl_policy, self.reference, self.critic = rl_policy, reference, critic
         self.critic_params = critic_params
         self.rule, self.mode = rule, mode
-        self.compare_batch_size, self.k, self.beta, self.num_min = compare_batch_size, k, beta, num_min
+        self.compare_batch_size, self.k, self.beta, self.num_min = (
+            compare_batch_size,
+            k,
+            beta,
+            num_min,
+        )
         self.action_key, self.observation_key = action_key, observation_key
         demo = demo_states if demo_states is not None else torch.zeros(0, 0)
         self.register_buffer("demo_states", demo.detach().clone())
         self.register_buffer("whitener", None if whitener is None else whitener.detach().clone())
-        self.register_buffer("whitened_demo", whiten(self.demo_states, self.whitener) if demo.numel() else None)
-        self.in_keys = list(dict.fromkeys([*rl_policy.in_keys, *reference.in_keys, observation_key]))
+        self.register_buffer(
+            "whitened_demo", whiten(self.demo_states, self.whitener) if demo.numel() else None
+        )
+        self.in_keys = list(
+            dict.fromkeys([*rl_policy.in_keys, *reference.in_keys, observation_key])
+        )
         self.out_keys = [action_key, "ref_selected", "q_ref", "q_rl"]
 
-    def _q(self, obs: torch.Tensor, action: torch.Tensor, heads: torch.Tensor | None) -> torch.Tensor:
+    def _q(
+        self, obs: torch.Tensor, action: torch.Tensor, heads: torch.Tensor | None
+    ) -> torch.Tensor:
         obs_td = TensorDict({self.observation_key: obs}, obs.shape[:-1])
-        return min_over_heads(critic_values(self.critic, self.critic_params, obs_td, action), self.num_min, heads)
+        return min_over_heads(
+            critic_values(self.critic, self.critic_params, obs_td, action), self.num_min, heads
+        )
 
     def _mu(self, obs: torch.Tensor) -> torch.Tensor:
         with set_exploration_type(ExplorationType.DETERMINISTIC):
@@ -224,11 +247,15 @@ class ActionSelector(TensorDictModuleBase):
 
     def _reference_values(self, obs, a_ref, heads) -> torch.Tensor | None:
         if self.rule in ("drlr", "drlr_per_sample"):
-            idx = torch.randint(self.demo_states.shape[0], (self.compare_batch_size,), device=obs.device)
+            idx = torch.randint(
+                self.demo_states.shape[0], (self.compare_batch_size,), device=obs.device
+            )
             demo = self.demo_states[idx]
             return self._q(demo, self._mu(demo), heads)
         if self.rule == "drlr_nearest":
-            near = nearest_demo_states(obs, self.demo_states, self.k, self.whitener, self.whitened_demo)
+            near = nearest_demo_states(
+                obs, self.demo_states, self.k, self.whitener, self.whitened_demo
+            )
             return self._q(near, self._mu(near), heads)
         if self.rule in ("ibrl", "ibrl_soft"):
             return self._q(obs, a_ref, heads)
@@ -243,12 +270,18 @@ class ActionSelector(TensorDictModuleBase):
         heads = random_heads(n_params, self.num_min, obs.device)
         q_rl = self._q(obs, a_rl, heads)
         if self.mode == "rl" or self.rule == "none":
-            use_ref, q_ref, action = torch.zeros_like(q_rl, dtype=torch.bool), torch.full_like(q_rl, float("nan")), a_rl
+            use_ref, q_ref, action = (
+                torch.zeros_like(q_rl, dtype=torch.bool),
+                torch.full_like(q_rl, float("nan")),
+                a_rl,
+            )
         else:
             a_ref = self._mu(obs)
             greedy = exploration_type() not in (ExplorationType.RANDOM, None)
             q_ref_side = self._reference_values(obs, a_ref, heads)
-            use_ref, q_ref = select_reference(self.rule, q_rl, q_ref_side, beta=self.beta, greedy=greedy)
+            use_ref, q_ref = select_reference(
+                self.rule, q_rl, q_ref_side, beta=self.beta, greedy=greedy
+            )
             action = torch.where(use_ref.unsqueeze(-1), a_ref, a_rl)
         shape = tensordict.shape
         tensordict.set(self.action_key, action.reshape(*shape, action.shape[-1]))

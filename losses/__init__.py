@@ -1,9 +1,13 @@
 """TorchRL loss modules of drlr and the algorithm factory.
 
 ``make_algorithm(algo_cfg, obs_dim, action_spec, ctx)`` builds the loss, the acting policies and the
-optimisers of a method; see :mod:`drlr.losses.factory`.
+optimisers of a method; see :mod:`drlr.losses.factory`. The losses: :class:`DRLRLoss` (SAC with
+DRLR's bootstrap selection), :class:`IBRLLoss` (TD3 with IBRL's bootstrap proposal); builders for
+``drlr``, ``drlr_td3``, ``ibrl``, ``ibrl_sac`` and ``rlpd`` live in :mod:`drlr.losses.algorithms`.
 """
 
+from drlr.losses import algorithms as _algorithms  # noqa: F401  (registers the builders)
+from drlr.losses.drlr import DRLRLoss
 from drlr.losses.factory import (
     ALGORITHMS,
     Algorithm,
@@ -12,5 +16,15 @@ from drlr.losses.factory import (
     make_algorithm,
     register_algorithm,
 )
+from drlr.losses.ibrl import IBRLLoss
 
-__all__ = ["ALGORITHMS", "Algorithm", "BuildContext", "OptimizerGroup", "make_algorithm", "register_algorithm"]
+__all__ = [
+    "ALGORITHMS",
+    "Algorithm",
+    "BuildContext",
+    "DRLRLoss",
+    "IBRLLoss",
+    "OptimizerGroup",
+    "make_algorithm",
+    "register_algorithm",
+]

@@ -86,7 +86,9 @@ class BootstrapSelectionMixin:
         return online if weights is None else weights * online
 
     # -- target critic -----------------------------------------------------------------------------
-    def _target_q(self, obs: torch.Tensor, action: torch.Tensor, heads: torch.Tensor | None) -> torch.Tensor:
+    def _target_q(
+        self, obs: torch.Tensor, action: torch.Tensor, heads: torch.Tensor | None
+    ) -> torch.Tensor:
         """Q'(s, a): min over the twin heads, or over the random pair ``heads`` of an ensemble."""
         obs_td = TensorDict({self.tensor_keys.observation: obs}, obs.shape[:-1])
         q = critic_values(self.qvalue_network, self.target_qvalue_network_params, obs_td, action)
@@ -97,15 +99,21 @@ class BootstrapSelectionMixin:
             td = TensorDict({self.tensor_keys.observation: obs}, obs.shape[:-1])
             return self.reference(td).get(self.tensor_keys.action)
 
-    def _reference_side(self, next_obs, q_mu, is_demo_w, heads) -> tuple[torch.Tensor | None, torch.Tensor | None]:
+    def _reference_side(
+        self, next_obs, q_mu, is_demo_w, heads
+    ) -> tuple[torch.Tensor | None, torch.Tensor | None]:
         """The reference values of the rule and their weights (see :func:`select_reference`)."""
         if self.rule in ("ibrl", "ibrl_soft"):
             return q_mu, None
         if self.rule == "drlr_nearest":
-            near = nearest_demo_states(next_obs, self.demo_states, self.k, self.whitener, self.whitened_demo)
+            near = nearest_demo_states(
+                next_obs, self.demo_states, self.k, self.whitener, self.whitened_demo
+            )
             return self._target_q(near, self._mu(near), heads), None
         if self.rule in DEMO_RULES and self.demo_states is not None and self.compare_batch_size > 0:
-            idx = torch.randint(self.demo_states.shape[0], (self.compare_batch_size,), device=next_obs.device)
+            idx = torch.randint(
+                self.demo_states.shape[0], (self.compare_batch_size,), device=next_obs.device
+            )
             demo = self.demo_states[idx]
             return self._target_q(demo, self._mu(demo), heads), None
         if is_demo_w is None:
@@ -115,7 +123,9 @@ class BootstrapSelectionMixin:
             )
         return q_mu, is_demo_w  # demo rows of the batch: s'_j = their next states
 
-    def _next_value(self, tensordict: TensorDictBase, next_obs: torch.Tensor, a_rl: torch.Tensor) -> torch.Tensor:
+    def _next_value(
+        self, tensordict: TensorDictBase, next_obs: torch.Tensor, a_rl: torch.Tensor
+    ) -> torch.Tensor:
         """Q'(s_{t+1}, a*(s_{t+1})) ``[B]`` for the configured rule; records the diagnostics."""
         n_heads = self.target_qvalue_network_params.batch_size[0]
         heads = random_heads(n_heads, self.num_min, next_obs.device)
@@ -142,7 +152,9 @@ class BootstrapSelectionMixin:
         if q_ref_cmp is not None:
             self._last_bootstrap["bootstrap_q_ref"] = masked_mean(q_ref_cmp, online).detach()
 
-    def _add_diagnostics(self, out: TensorDictBase, target: torch.Tensor, tensordict: TensorDictBase) -> None:
+    def _add_diagnostics(
+        self, out: TensorDictBase, target: torch.Tensor, tensordict: TensorDictBase
+    ) -> None:
         """Write the bootstrap diagnostics and the mean target into the loss output."""
         for key, value in self._last_bootstrap.items():
             out.set(key, value)

@@ -1,0 +1,37 @@
+# IBRL (the paper's IBRL_TD3): TD3 with a RED-Q critic ensemble; the acting and bootstrap proposals
+# pick the reference action mu(s) or the RL action by IBRL's per-sample argmax of the target Q.
+name: ibrl
+gamma: 0.99                # discount factor (paper Appendix table)
+tau: 0.005                 # target soft-update rate per gradient step (IBRL's own code: 0.01)
+actor_lr: 3.0e-4           # policy learning rate (paper Appendix table; IBRL's code: 1e-4)
+critic_lr: 3.0e-4          # critic learning rate
+exploration_std: 0.1       # Gaussian exploration noise std while acting (paper Appendix table)
+policy_noise: 0.1          # target-policy smoothing noise std (paper Appendix table)
+noise_clip: 0.5            # smoothing noise clip (paper Appendix table)
+num_qvalue_nets: 5         # RED-Q ensemble size (paper Appendix table)
+num_min: 2                 # target = min over a random pair of the ensemble (RED-Q, IBRL)
+loss_function: l2          # critic regression loss
+actor_q_reduction: mean    # actor maximises the ensemble mean (mean | min | first)
+utd: 5                     # critic updates per env frame (paper Appendix table)
+actor_update_interval: 5   # one actor update per env frame (IBRL: 5 critic updates, 1 actor update)
+batch_size: 128            # online replay rows per gradient step (paper Appendix table)
+demo_batch_size: 0         # demo rows per step (IBRL: demos go into replay, no oversampling)
+demos_in_loss: true        # demo rows, when sampled, train the losses like replay rows
+demo_prefill: all          # every demo transition is copied into replay (IBRL)
+grad_clip: 1.0             # gradient-norm clip per optimiser (null = off)
+# selection (drlr.selection)
+rule: ibrl                 # drlr | drlr_per_sample | drlr_nearest | ibrl | ibrl_soft | none
+beta: 10.0                 # Boltzmann inverse temperature of ibrl_soft (IBRL, state tasks: 10)
+k: 5                       # drlr_nearest: number of nearest demo states per state
+metric: euclidean          # drlr_nearest distance: euclidean | mahalanobis (demo Gaussian)
+ridge: 1.0e-3              # ridge added to the demo covariance (relative to its mean variance)
+compare_batch_size: 128    # demo states drawn per acting step / update for the drlr rules
+eval_policy: hybrid        # evaluation acts with the selector, as IBRL does (rl | hybrid)
+actor_net:                 # policy network; IBRL uses actor dropout (paper Appendix table: 0.1)
+  hidden: [256, 256]
+  activation: ReLU
+  dropout: 0.1
+critic_net:                # Q network of each ensemble member (IBRL state critics: LayerNorm)
+  hidden: [256, 256]
+  activation: ReLU
+  layer_norm: true

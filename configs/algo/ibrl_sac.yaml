@@ -1,0 +1,36 @@
+# IBRL_SAC (paper Table eval_reward): SAC whose critic target and acting use IBRL's per-sample
+# argmax of Q'(s, mu(s)) against Q'(s, pi(s)) (IBRL eq. target, soft_a with rule ibrl_soft).
+name: ibrl_sac
+gamma: 0.99                # discount factor (paper Appendix table)
+tau: 0.005                 # target-critic soft-update rate per gradient step (authors' code)
+actor_lr: 3.0e-4           # policy learning rate (paper Appendix table)
+critic_lr: 3.0e-4          # critic learning rate
+alpha_lr: 3.0e-4           # entropy-temperature learning rate
+alpha_init: null           # initial temperature; null = env task_defaults (drawer 0.1, bucket 0.01)
+fixed_alpha: null          # fixed temperature; null = env task_defaults (drawer learned, bucket fixed)
+target_entropy: auto       # learned-temperature target; auto = -|A| (authors' code), half = -|A|/2
+num_qvalue_nets: 2         # twin critics, target = min over them
+num_min: 2                 # target = min over a random subset of this many critics (all if fewer)
+loss_function: l2          # critic regression loss (eq. crtic_update: squared error)
+actor_q_reduction: min     # actor maximises the min over critics (min | mean)
+utd: 1                     # gradient steps per env frame (paper: UTD 1)
+actor_update_interval: 1   # actor and temperature updated every k critic steps
+batch_size: 128            # online replay rows per gradient step (paper Appendix table)
+demo_batch_size: 0         # demo rows per step (IBRL: demos go into replay, no oversampling)
+demos_in_loss: false       # demo rows only serve the comparison; critics train on replay (paper)
+demo_prefill: all          # every demo transition is copied into replay (IBRL)
+grad_clip: 1.0             # gradient-norm clip per optimiser (authors' code)
+# selection (drlr.selection)
+rule: ibrl                 # drlr | drlr_per_sample | drlr_nearest | ibrl | ibrl_soft | none
+beta: 10.0                 # Boltzmann inverse temperature of ibrl_soft
+k: 5                       # drlr_nearest: number of nearest demo states per state
+metric: euclidean          # drlr_nearest distance: euclidean | mahalanobis (demo Gaussian)
+ridge: 1.0e-3              # ridge added to the demo covariance (relative to its mean variance)
+compare_batch_size: 128    # demo states drawn per acting step (and per update if demo_batch_size=0)
+eval_policy: hybrid        # evaluation acts with the selector, as IBRL does (rl | hybrid)
+actor_net:                 # policy network (authors' code: 256-256 ReLU)
+  hidden: [256, 256]
+  activation: ReLU
+critic_net:                # Q network
+  hidden: [256, 256]
+  activation: ReLU

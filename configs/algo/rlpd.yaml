@@ -1,0 +1,31 @@
+# RLPD (Ball et al. 2023): SAC trained on symmetric 50/50 batches of demo and online data, an
+# ensemble of LayerNorm critics with the target min over a random pair, actor on the ensemble mean.
+name: rlpd
+gamma: 0.99                # discount factor
+tau: 0.005                 # target soft-update rate per gradient step
+actor_lr: 3.0e-4           # policy learning rate
+critic_lr: 3.0e-4          # critic learning rate
+alpha_lr: 3.0e-4           # entropy-temperature learning rate
+alpha_init: 1.0            # initial temperature (RLPD)
+fixed_alpha: false         # the temperature is learned (RLPD)
+target_entropy: half       # learned-temperature target: half = -|A|/2 (RLPD), auto = -|A|
+num_qvalue_nets: 10        # critic ensemble size (RLPD)
+num_min: 2                 # target = min over a random pair of the ensemble (RLPD)
+loss_function: l2          # critic regression loss
+actor_q_reduction: mean    # actor maximises the mean over all critics (RLPD)
+utd: 20                    # gradient steps per env frame (RLPD: 20; lower it on a CPU)
+actor_update_interval: 20  # one actor and temperature update per env frame (RLPD)
+batch_size: 128            # online rows per gradient step (RLPD: 256 in all, half online)
+demo_batch_size: 128       # demo rows per gradient step (RLPD: the other half)
+demos_in_loss: true        # demo rows train the critic and actor (RLPD)
+demo_prefill: 0            # demos are sampled from their own storage, not copied into replay
+grad_clip: null            # gradient-norm clip per optimiser (RLPD: none)
+rule: none                 # no reference policy, no selection
+eval_policy: rl            # evaluation acts with pi's mean
+actor_net:                 # policy network
+  hidden: [256, 256]
+  activation: ReLU
+critic_net:                # Q network of each ensemble member, LayerNorm (RLPD)
+  hidden: [256, 256]
+  activation: ReLU
+  layer_norm: true

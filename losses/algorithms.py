@@ -1,0 +1,256 @@
+"""Builders of the demonstration methods: ``drlr``, ``drlr_td3``, ``ibrl``, ``ibrl_sac``, ``rlpd``.
+
+Each builder reads its ``algo`` config (``configs/algo/<name>.yaml``, every key commented there) and
+the :class:`~drlr.losses.factory.BuildContext` (reference policy, demo states, task defaults):
+
+- ``drlr``: :class:`DRLRLoss` (SAC) with the paper's rule in the bootstrap and while acting (Ours_SAC);
+- ``ibrl_sac``: the same SAC loss with IBRL's per-sample rule (IBRL_SAC);
+- ``drlr_td3``: :class:`IBRLLoss` (TD3, RED-Q ensemble) with DRLR's rule (Ours_TD3);
+- ``ibrl``: :class:`IBRLLoss` with IBRL's rule (IBRL_TD3);
+- ``rlpd``: :class:`DRLRLoss` with no selection, 50/50 demo/online batches trained on, N LayerNorm
+  critics, target min over a random pair, actor on the mean of all critics.
+
+The selection keys (``rule``, ``beta``, ``k``, ``metric``, ``compare_batch_size``, ``eval_policy``)
+configure both the loss and the acting :class:`~drlr.selection.ActionSelector`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+import torch
+from drlr.losses.drlr import DRLRLoss
+from drlr.losses.factory import (
+    Algorithm,
+    BuildContext,
+    OptimizerGroup,
+    net_config,
+    register_algorithm,
+    resolve_entropy,
+    sac_optimizers,
+)
+from drlr.losses.ibrl import IBRLLoss
+from tensordict.nn import TensorDictModuleBase, TensorDictSequential
+from torch import nn
+from torchrl.data import Bounded
+from torchrl.modules import AdditiveGaussianModule, ValueOperator
+from torchrl.objectives import ValueEstimators
+
+from drlr import DrlrError
+from drlr.diagnostics import DemoGaussian
+from drlr.nets import NetConfig, make_critic, make_deterministic_actor, make_sac_actor, mlp
+from drlr.selection import DEMO_RULES, EVAL_MODES, METRICS, ActionSelector, check_rule
+
+
+def _selection(algo_cfg: Mapping[str, Any], ctx: BuildContext) -> dict[str, Any]:
+    """Selection keyword arguments shared by the loss and the selector; validates the context."""
+    rule = check_rule(algo_cfg.get("rule", "none"))
+    metric = algo_cfg.get("metric", "euclidean")
+    if metric not in METRICS:
+        raise DrlrError(f"unknown metric {metric!r}: choose one of {list(METRICS)}")
+    if rule != "none" and ctx.reference is None:
+        raise DrlrError(
+            f"algo {algo_cfg['name']!r} needs a reference policy: pass ref=... or ref_ckpt=..."
+        )
+    if rule in DEMO_RULES and ctx.demo_states is None:
+        raise DrlrError(
+            f"algo {algo_cfg['name']!r} (rule {rule!r}) needs demonstrations: pass demos=..."
+        )
+    whitener = None
+    if rule == "drlr_nearest" and metric == "mahalanobis":
+        whitener = DemoGaussian(ctx.demo_states, algo_cfg.get("ridge", 1e-3)).whitener
+    return {
+        "rule": rule,
+        "k": algo_cfg.get("k", 5),
+        "beta": algo_cfg.get("beta", 10.0),
+        "num_min": algo_cfg.get("num_min", 2),
+        "whitener": whitener,
+    }
+
+
+def _demo_gaussian(algo_cfg: Mapping[str, Any], ctx: BuildContext) -> DemoGaussian | None:
+    if ctx.demo_states is None or ctx.demo_states.shape[0] < 2:
+        return None
+    return DemoGaussian(ctx.demo_states, algo_cfg.get("ridge", 1e-3))
+
+
+class _ConcatInputs(nn.Module):
+    """Q network body on ``cat([observation, action], -1)`` (an ``nn.Sequential`` takes one input)."""
+
+    def __init__(self, body: nn.Module) -> None:
+        super().__init__()
+        self.body = body
+
+    def forward(self, *inputs: torch.Tensor) -> torch.Tensor:
+        return self.body(torch.cat(inputs, -1))
+
+
+def _critic(obs_dim: int, act_dim: int, cfg: NetConfig) -> ValueOperator:
+    """``make_critic``, with LayerNorm critics wrapped so that they read (observation, action)."""
+    if not cfg.layer_norm:
+        return make_critic(obs_dim, act_dim, cfg)
+    return ValueOperator(
+        _ConcatInputs(mlp(obs_dim + act_dim, 1, cfg)), in_keys=["observation", "action"]
+    )
+
+
+def _critics(algo_cfg: Mapping[str, Any], obs_dim: int, act_dim: int, default_n: int) -> list:
+    """Independently initialised critics (TorchRL stacks a list as-is, no re-sampling)."""
+    n = algo_cfg.get("num_qvalue_nets", default_n)
+    cfg = net_config(algo_cfg.get("critic_net"))
+    return [_critic(obs_dim, act_dim, cfg) for _ in range(n)]
+
+
+def _policies(
+    algo_cfg, loss, rl_policy, actor, ctx, sel
+) -> tuple[TensorDictModuleBase, TensorDictModuleBase]:
+    """Exploration and evaluation policies: the selector (hybrid) or the RL policy alone."""
+    eval_mode = algo_cfg.get("eval_policy", "rl")
+    if eval_mode not in EVAL_MODES:
+        raise DrlrError(f"unknown eval_policy {eval_mode!r}: choose one of {list(EVAL_MODES)}")
+    if sel["rule"] == "none":
+        return rl_policy, actor
+    selector = ActionSelector(
+        rl_policy,
+        ctx.reference,
+        loss.qvalue_network,
+        loss.target_qvalue_network_params,
+        ctx.demo_states,
+        compare_batch_size=algo_cfg.get("compare_batch_size", 128),
+        **sel,
+    )
+    return selector, (selector if eval_mode == "hybrid" else actor)
+
+
+def _target_entropy(algo_cfg: Mapping[str, Any], act_dim: int) -> float | str:
+    value = algo_cfg.get("target_entropy", "auto")
+    return -act_dim / 2 if value == "half" else value
+
+
+def _sac_family(
+    name: str, algo_cfg, obs_dim: int, action_spec: Bounded, ctx: BuildContext
+) -> Algorithm:
+    """DRLRLoss-based methods (drlr, ibrl_sac, rlpd)."""
+    sel = _selection(algo_cfg, ctx)
+    act_dim = action_spec.shape[-1]
+    actor = make_sac_actor(obs_dim, action_spec, net_config(algo_cfg.get("actor_net")))
+    alpha, fixed = resolve_entropy(algo_cfg, ctx.task_defaults)
+    use_batch_demos = algo_cfg.get("demo_batch_size", 0) > 0
+    loss = DRLRLoss(
+        actor,
+        _critics(algo_cfg, obs_dim, act_dim, 2),
+        ctx.reference if sel["rule"] != "none" else None,
+        demo_states=ctx.demo_states,
+        compare_batch_size=0 if use_batch_demos else algo_cfg.get("compare_batch_size", 128),
+        demos_in_loss=algo_cfg.get("demos_in_loss", False),
+        actor_q_reduction=algo_cfg.get("actor_q_reduction", "min"),
+        loss_function=algo_cfg.get("loss_function", "l2"),
+        alpha_init=alpha,
+        fixed_alpha=fixed,
+        target_entropy=_target_entropy(algo_cfg, act_dim),
+        action_spec=action_spec,
+        **sel,
+    )
+    loss.make_value_estimator(ValueEstimators.TD0, gamma=algo_cfg["gamma"])
+    exploration, evaluation = _policies(algo_cfg, loss, actor, actor, ctx, sel)
+    return Algorithm(
+        name=name,
+        loss=loss,
+        exploration_policy=exploration,
+        eval_policy=evaluation,
+        optimizers=sac_optimizers(loss, algo_cfg, algo_cfg.get("actor_update_interval", 1)),
+        tau=algo_cfg["tau"],
+        extras={"demo_gaussian": _demo_gaussian(algo_cfg, ctx)},
+    )
+
+
+def _td3_family(
+    name: str, algo_cfg, obs_dim: int, action_spec: Bounded, ctx: BuildContext
+) -> Algorithm:
+    """IBRLLoss-based methods (ibrl, drlr_td3)."""
+    sel = _selection(algo_cfg, ctx)
+    act_dim = action_spec.shape[-1]
+    actor = make_deterministic_actor(obs_dim, action_spec, net_config(algo_cfg.get("actor_net")))
+    use_batch_demos = algo_cfg.get("demo_batch_size", 0) > 0
+    loss = IBRLLoss(
+        actor,
+        _critics(algo_cfg, obs_dim, act_dim, 5),
+        ctx.reference if sel["rule"] != "none" else None,
+        demo_states=ctx.demo_states,
+        compare_batch_size=0 if use_batch_demos else algo_cfg.get("compare_batch_size", 128),
+        demos_in_loss=algo_cfg.get("demos_in_loss", True),
+        actor_q_reduction=algo_cfg.get("actor_q_reduction", "mean"),
+        action_spec=action_spec,
+        policy_noise=algo_cfg["policy_noise"],
+        noise_clip=algo_cfg["noise_clip"],
+        loss_function=algo_cfg.get("loss_function", "l2"),
+        **sel,
+    )
+    loss.make_value_estimator(ValueEstimators.TD0, gamma=algo_cfg["gamma"])
+    std = algo_cfg["exploration_std"]
+    noise = AdditiveGaussianModule(
+        spec=action_spec, sigma_init=std, sigma_end=std, annealing_num_steps=1
+    )
+    exploration, evaluation = _policies(
+        algo_cfg, loss, TensorDictSequential(actor, noise), actor, ctx, sel
+    )
+    critic_params = list(loss.qvalue_network_params.flatten_keys().values())
+    actor_params = list(loss.actor_network_params.flatten_keys().values())
+    interval = algo_cfg.get("actor_update_interval", 2)
+    return Algorithm(
+        name=name,
+        loss=loss,
+        exploration_policy=exploration,
+        eval_policy=evaluation,
+        optimizers={
+            "critic": OptimizerGroup(
+                torch.optim.Adam(critic_params, lr=algo_cfg["critic_lr"]), ["loss_qvalue"]
+            ),
+            "actor": OptimizerGroup(
+                torch.optim.Adam(actor_params, lr=algo_cfg["actor_lr"]), ["loss_actor"], interval
+            ),
+        },
+        tau=algo_cfg["tau"],
+        extras={"demo_gaussian": _demo_gaussian(algo_cfg, ctx)},
+    )
+
+
+@register_algorithm("drlr")
+def build_drlr(
+    algo_cfg: Mapping[str, Any], obs_dim: int, action_spec: Bounded, ctx: BuildContext
+) -> Algorithm:
+    """DRLR (Ours_SAC): SAC with the paper's selection in the bootstrap and while acting."""
+    return _sac_family("drlr", algo_cfg, obs_dim, action_spec, ctx)
+
+
+@register_algorithm("ibrl_sac")
+def build_ibrl_sac(
+    algo_cfg: Mapping[str, Any], obs_dim: int, action_spec: Bounded, ctx: BuildContext
+) -> Algorithm:
+    """IBRL_SAC: SAC with IBRL's per-sample selection."""
+    return _sac_family("ibrl_sac", algo_cfg, obs_dim, action_spec, ctx)
+
+
+@register_algorithm("rlpd")
+def build_rlpd(
+    algo_cfg: Mapping[str, Any], obs_dim: int, action_spec: Bounded, ctx: BuildContext
+) -> Algorithm:
+    """RLPD: SAC on 50/50 demo/online batches, LayerNorm critic ensemble, no reference policy."""
+    return _sac_family("rlpd", algo_cfg, obs_dim, action_spec, ctx)
+
+
+@register_algorithm("ibrl")
+def build_ibrl(
+    algo_cfg: Mapping[str, Any], obs_dim: int, action_spec: Bounded, ctx: BuildContext
+) -> Algorithm:
+    """IBRL_TD3: TD3 with a RED-Q ensemble and IBRL's selection (acting and bootstrap)."""
+    return _td3_family("ibrl", algo_cfg, obs_dim, action_spec, ctx)
+
+
+@register_algorithm("drlr_td3")
+def build_drlr_td3(
+    algo_cfg: Mapping[str, Any], obs_dim: int, action_spec: Bounded, ctx: BuildContext
+) -> Algorithm:
+    """Ours_TD3: IBRL's TD3 settings with DRLR's selection rule."""
+    return _td3_family("drlr_td3", algo_cfg, obs_dim, action_spec, ctx)

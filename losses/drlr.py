@@ -1,0 +1,177 @@
+"""DRLR's loss: TorchRL's SAC loss with the bootstrap action chosen by a selection rule."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from drlr.losses.bootstrap import BootstrapSelectionMixin
+from tensordict import TensorDictBase
+from tensordict.nn import TensorDictModuleBase
+from tensordict.utils import NestedKey
+from torchrl.envs.utils import ExplorationType, set_exploration_type
+from torchrl.objectives import SACLoss
+from torchrl.objectives.sac import compute_rsample_log_prob
+
+from drlr import DrlrError
+
+ACTOR_Q_REDUCTIONS = ("min", "mean")
+
+
+class DRLRLoss(BootstrapSelectionMixin, SACLoss):
+    r"""SAC with the DRLR bootstrap (Shen & Sloth, eq. target_est_sac, eq. action_seclect).
+
+    The critic target is
+
+    .. math::
+
+        y = r_t + \gamma (1 - \mathrm{terminated}) \bigl(Q_{\phi'}(s_{t+1}, a^*(s_{t+1}))
+            - \alpha \log \pi_\theta(\tilde a_{t+1} \mid s_{t+1})\bigr),
+        \quad \tilde a_{t+1} \sim \pi_\theta(\cdot \mid s_{t+1})
+
+    where a* is chosen by ``rule`` (see :mod:`drlr.selection`; ``"drlr"`` is the paper's rule:
+    mu(s_{t+1}) for the whole batch when the mean Q'(s', mu(s')) over demo states s' beats the mean
+    Q'(s_{t+1}, pi(s_{t+1})) over the online rows, else the RL sample). Q' is the min over the twin
+    target heads, or over a random pair of an ensemble (``num_min``). Notes:
+
+    - the entropy term always uses the log-prob of the RL sample, even when mu's action wins; the
+      authors' code does so and this loss keeps it;
+    - time-limit truncation is bootstrapped through; only ``terminated`` stops the bootstrap;
+    - the critic (eq. crtic_update), actor (eq. actor_update) and temperature losses are SAC's;
+      they are computed on the online rows only (demo rows get weight 0) unless ``demos_in_loss``;
+    - ``actor_q_reduction="mean"`` trains the actor on the mean over all critics (RLPD).
+
+    Keys (``loss.set_keys``): SACLoss's, plus ``is_demo`` (``[B, 1]`` bool, True on demo rows of
+    the mixed batch) and ``observation`` (the state read by the reference and critic).
+
+    The output holds SAC's ``loss_actor``, ``loss_qvalue``, ``loss_alpha``, ``alpha``, ``entropy``
+    and the detached diagnostics ``bootstrap_ref_selected`` (fraction of online rows bootstrapped
+    with mu's action), ``bootstrap_q_ref`` (the reference value compared), ``bootstrap_q_rl``
+    (mean Q'(s_{t+1}, pi(s_{t+1}))) and ``target_value_mean``; it writes ``td_error`` ``[B]``.
+
+    Example:
+        >>> import torch
+        >>> from tensordict import TensorDict
+        >>> from torchrl.data import Bounded
+        >>> from drlr.nets import make_sac_actor, make_critic, make_deterministic_actor
+        >>> from drlr.losses import DRLRLoss
+        >>> spec = Bounded(-torch.ones(2), torch.ones(2), (2,))
+        >>> loss = DRLRLoss(make_sac_actor(3, spec), make_critic(3, 2), make_deterministic_actor(3, spec))
+        >>> loss.make_value_estimator(gamma=0.99)
+        >>> n = 6
+        >>> batch = TensorDict({"observation": torch.randn(n, 3), "action": spec.rand((n,)),
+        ...     "is_demo": torch.arange(n).reshape(n, 1) >= 4,
+        ...     "next": {"observation": torch.randn(n, 3), "reward": torch.randn(n, 1),
+        ...              "done": torch.zeros(n, 1, dtype=torch.bool),
+        ...              "terminated": torch.zeros(n, 1, dtype=torch.bool)}}, [n])
+        >>> out = loss(batch)
+        >>> (out["loss_qvalue"] + out["loss_actor"] + out["loss_alpha"]).backward()
+        >>> batch["td_error"].shape
+        torch.Size([6])
+    """
+
+    @dataclass
+    class _AcceptedKeys(SACLoss._AcceptedKeys):
+        """SACLoss's keys plus the demo flag and the observation.
+
+        Attributes:
+            is_demo (NestedKey): ``[B, 1]`` bool, True on the demo rows of a mixed batch.
+            observation (NestedKey): the state entry read by the reference policy and the critic.
+        """
+
+        is_demo: NestedKey = "is_demo"
+        observation: NestedKey = "observation"
+
+    default_keys = _AcceptedKeys
+    tensor_keys: _AcceptedKeys
+
+    def __init__(
+        self,
+        actor_network: TensorDictModuleBase,
+        qvalue_network: TensorDictModuleBase | list[TensorDictModuleBase],
+        reference: TensorDictModuleBase | None = None,
+        *,
+        rule: str = "drlr",
+        demo_states: torch.Tensor | None = None,
+        compare_batch_size: int = 0,
+        k: int = 5,
+        whitener: torch.Tensor | None = None,
+        beta: float = 10.0,
+        num_min: int = 2,
+        demos_in_loss: bool = False,
+        actor_q_reduction: str = "min",
+        **sac_kwargs,
+    ) -> None:
+        if actor_q_reduction not in ACTOR_Q_REDUCTIONS:
+            raise DrlrError(
+                f"unknown actor_q_reduction {actor_q_reduction!r}: use one of {ACTOR_Q_REDUCTIONS}"
+            )
+        if isinstance(qvalue_network, list):
+            sac_kwargs["num_qvalue_nets"] = len(qvalue_network)
+        sac_kwargs.setdefault("loss_function", "l2")
+        super().__init__(actor_network, qvalue_network, **sac_kwargs)
+        self.actor_q_reduction = actor_q_reduction
+        self._init_selection(
+            reference,
+            rule=rule,
+            demo_states=demo_states,
+            compare_batch_size=compare_batch_size,
+            k=k,
+            whitener=whitener,
+            beta=beta,
+            num_min=num_min,
+            demos_in_loss=demos_in_loss,
+        )
+
+    def _set_in_keys(self) -> None:
+        super()._set_in_keys()
+        self._in_keys = list(dict.fromkeys([*self._in_keys, self.tensor_keys.is_demo]))
+
+    def _compute_target_v2(self, tensordict: TensorDictBase) -> torch.Tensor:
+        """Eq. target_est_sac: ``[B]`` targets with a* from the rule and the RL sample's log-prob."""
+        tensordict = tensordict.clone(False)
+        with torch.no_grad():
+            next_td = tensordict.get("next").copy()
+            with (
+                set_exploration_type(ExplorationType.RANDOM),
+                self.actor_network_params.to_module(
+                    self.actor_network, preserve_module_state=False
+                ),
+            ):
+                a_rl, log_prob = compute_rsample_log_prob(self.actor_network.get_dist(next_td))
+            q_next = self._next_value(tensordict, next_td.get(self.tensor_keys.observation), a_rl)
+            next_value = q_next - self._alpha * log_prob.reshape(q_next.shape)
+            tensordict.set(
+                ("next", self.value_estimator.tensor_keys.value), next_value.unsqueeze(-1)
+            )
+            target = self.value_estimator.value_estimate(tensordict).squeeze(-1)
+        self._last_target = target
+        return target
+
+    def actor_loss(
+        self, tensordict: TensorDictBase
+    ) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+        """SAC's actor loss (eq. actor_update); with ``actor_q_reduction="mean"`` the Q term is the
+        mean over every critic of the ensemble (RLPD) instead of their min."""
+        if self.actor_q_reduction == "min":
+            return super().actor_loss(tensordict)
+        with (
+            set_exploration_type(ExplorationType.RANDOM),
+            self.actor_network_params.to_module(self.actor_network, preserve_module_state=False),
+        ):
+            a, log_prob = compute_rsample_log_prob(self.actor_network.get_dist(tensordict))
+        td_q = tensordict.select(*self.qvalue_network.in_keys, strict=False)
+        td_q.set(self.tensor_keys.action, a)
+        q = self._vmap_qnetworkN0(td_q, self._cached_detached_qvalue_params)
+        q = q.get(self.tensor_keys.state_action_value).mean(0).squeeze(-1)
+        loss = self._alpha * log_prob - q
+        weights = self._maybe_get_priority_weight(tensordict)
+        return self._reduce_loss(loss, tensordict=tensordict, weights=weights), {
+            "log_prob": log_prob.detach()
+        }
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        """SAC's losses plus the detached bootstrap diagnostics (see the class docstring)."""
+        out = super().forward(tensordict)
+        self._add_diagnostics(out, self._last_target, tensordict)
+        return out

@@ -1,0 +1,182 @@
+"""IBRL's loss: TorchRL's TD3 loss with the bootstrap proposal of a selection rule."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from drlr.losses.bootstrap import BootstrapSelectionMixin
+from tensordict import TensorDictBase
+from tensordict.nn import TensorDictModuleBase
+from tensordict.utils import NestedKey
+from torchrl.envs.utils import step_mdp
+from torchrl.objectives import TD3Loss
+from torchrl.objectives.utils import distance_loss
+
+from drlr import DrlrError
+
+ACTOR_Q_REDUCTIONS = ("first", "min", "mean")
+
+
+class IBRLLoss(BootstrapSelectionMixin, TD3Loss):
+    r"""TD3 with IBRL's bootstrap proposal (Hu et al. 2023; Shen & Sloth eq. IBRL_crtic_update, target).
+
+    The critic target is
+
+    .. math::
+
+        y = r_t + \gamma (1 - \mathrm{terminated})\, Q_{\phi'}(s_{t+1}, a^*(s_{t+1})),
+        \quad a^* \in \{\mathrm{clip}(\pi_{\theta'}(s_{t+1}) + \epsilon), \mu(s_{t+1})\}
+
+    with the RL candidate from the TARGET actor plus clipped smoothing noise (TD3) and a* chosen by
+    ``rule`` (:mod:`drlr.selection`): ``"ibrl"`` (per-sample argmax, IBRL), ``"ibrl_soft"``
+    (Boltzmann, ``beta``), or ``"drlr"`` (the paper's Ours_TD3). Q' is the min over a random pair
+    of the ``N`` target critics (RED-Q; IBRL uses N = 5) or over both twins. Time-limit truncation
+    is bootstrapped through. The actor maximises the mean (``actor_q_reduction="mean"``, RED-Q),
+    the min, or TD3's first critic (``"first"``). Actor dropout and LayerNorm critics come from
+    the networks (:class:`drlr.nets.NetConfig`); the target actor runs with dropout as in IBRL.
+    Demo rows (``is_demo``) are excluded from the loss terms unless ``demos_in_loss``.
+
+    Output: TD3's entries plus ``bootstrap_ref_selected``, ``bootstrap_q_ref``, ``bootstrap_q_rl``
+    and ``target_value_mean`` (detached scalars); ``td_error`` ``[B]`` is written into the batch.
+
+    Example:
+        >>> import torch
+        >>> from tensordict import TensorDict
+        >>> from torchrl.data import Bounded
+        >>> from drlr.nets import make_critic, make_deterministic_actor
+        >>> from drlr.losses import IBRLLoss
+        >>> spec = Bounded(-torch.ones(2), torch.ones(2), (2,))
+        >>> critics = [make_critic(3, 2) for _ in range(5)]
+        >>> loss = IBRLLoss(make_deterministic_actor(3, spec), critics, make_deterministic_actor(3, spec),
+        ...                 action_spec=spec, rule="ibrl")
+        >>> loss.make_value_estimator(gamma=0.99)
+        >>> batch = TensorDict({"observation": torch.randn(4, 3), "action": spec.rand((4,)),
+        ...     "next": {"observation": torch.randn(4, 3), "reward": torch.randn(4, 1),
+        ...              "done": torch.zeros(4, 1, dtype=torch.bool),
+        ...              "terminated": torch.zeros(4, 1, dtype=torch.bool)}}, [4])
+        >>> out = loss(batch)
+        >>> (out["loss_qvalue"] + out["loss_actor"]).backward()
+        >>> float(out["bootstrap_ref_selected"]) in (0.0, 0.25, 0.5, 0.75, 1.0)
+        True
+    """
+
+    @dataclass
+    class _AcceptedKeys(TD3Loss._AcceptedKeys):
+        """TD3Loss's keys plus the demo flag and the observation.
+
+        Attributes:
+            is_demo (NestedKey): ``[B, 1]`` bool, True on the demo rows of a mixed batch.
+            observation (NestedKey): the state entry read by the reference policy and the critic.
+        """
+
+        is_demo: NestedKey = "is_demo"
+        observation: NestedKey = "observation"
+
+    default_keys = _AcceptedKeys
+    tensor_keys: _AcceptedKeys
+
+    def __init__(
+        self,
+        actor_network: TensorDictModuleBase,
+        qvalue_network: TensorDictModuleBase | list[TensorDictModuleBase],
+        reference: TensorDictModuleBase | None = None,
+        *,
+        rule: str = "ibrl",
+        demo_states: torch.Tensor | None = None,
+        compare_batch_size: int = 0,
+        k: int = 5,
+        whitener: torch.Tensor | None = None,
+        beta: float = 10.0,
+        num_min: int = 2,
+        demos_in_loss: bool = True,
+        actor_q_reduction: str = "mean",
+        **td3_kwargs,
+    ) -> None:
+        if actor_q_reduction not in ACTOR_Q_REDUCTIONS:
+            raise DrlrError(
+                f"unknown actor_q_reduction {actor_q_reduction!r}: use one of {ACTOR_Q_REDUCTIONS}"
+            )
+        if isinstance(qvalue_network, list):
+            td3_kwargs["num_qvalue_nets"] = len(qvalue_network)
+        td3_kwargs.setdefault("loss_function", "l2")
+        super().__init__(actor_network, qvalue_network, **td3_kwargs)
+        self.actor_q_reduction = actor_q_reduction
+        self._init_selection(
+            reference,
+            rule=rule,
+            demo_states=demo_states,
+            compare_batch_size=compare_batch_size,
+            k=k,
+            whitener=whitener,
+            beta=beta,
+            num_min=num_min,
+            demos_in_loss=demos_in_loss,
+        )
+
+    def _set_in_keys(self) -> None:
+        super()._set_in_keys()
+        self._in_keys = list(dict.fromkeys([*self._in_keys, self.tensor_keys.is_demo]))
+
+    def actor_loss(self, tensordict: TensorDictBase) -> tuple[torch.Tensor, dict]:
+        """-Q(s, pi(s)) over the online rows, Q reduced over the ensemble by ``actor_q_reduction``."""
+        if self.actor_q_reduction == "first":
+            return super().actor_loss(tensordict)
+        td = tensordict.select(*self.actor_network.in_keys, strict=False)
+        with self.actor_network_params.to_module(self.actor_network, preserve_module_state=False):
+            td = self.actor_network(td)
+        td = td.select(*self.qvalue_network.in_keys, strict=False).expand(
+            self.num_qvalue_nets, *td.batch_size
+        )
+        q = self._vmap_qvalue_network00(td, self._cached_detach_qvalue_network_params)
+        q = q.get(self.tensor_keys.state_action_value).squeeze(-1)
+        q_red = q.mean(0) if self.actor_q_reduction == "mean" else q.min(0)[0]
+        weights = self._maybe_get_priority_weight(tensordict)
+        loss = self._reduce_loss(-q_red, tensordict=tensordict, weights=weights)
+        return loss, {"state_action_value_actor": q.detach()}
+
+    def _rl_candidate(self, tensordict: TensorDictBase) -> tuple[torch.Tensor, torch.Tensor]:
+        """The next observation and the target actor's smoothed action at it (TD3)."""
+        act = tensordict.get(self.tensor_keys.action)
+        noise = (torch.randn_like(act) * self.policy_noise).clamp(-self.noise_clip, self.noise_clip)
+        next_td = step_mdp(tensordict).select(*self.actor_network.in_keys, strict=False)
+        with self.target_actor_network_params.to_module(
+            self.actor_network, preserve_module_state=False
+        ):
+            next_td = self.actor_network(next_td)
+        a_rl = (next_td.get(self.tensor_keys.action) + noise).clamp(
+            self.min_action, self.max_action
+        )
+        return next_td.get(self.tensor_keys.observation), a_rl
+
+    def value_loss(self, tensordict: TensorDictBase) -> tuple[torch.Tensor, dict]:
+        """Critic regression on the selected bootstrap (eq. IBRL_crtic_update)."""
+        weights = self._maybe_get_priority_weight(tensordict)
+        tensordict = tensordict.clone(False)
+        with torch.no_grad():
+            next_obs, a_rl = self._rl_candidate(tensordict)
+            q_next = self._next_value(tensordict, next_obs, a_rl)
+        tensordict.set(("next", self.tensor_keys.state_action_value), q_next.unsqueeze(-1))
+        target = self.value_estimator.value_estimate(tensordict).squeeze(-1)
+        qval_td = tensordict.select(*self.qvalue_network.in_keys, strict=False)
+        qval_td = qval_td.expand(self.num_qvalue_nets, *tensordict.batch_size)
+        current = self._vmap_qvalue_network00(qval_td, self.qvalue_network_params)
+        current = current.get(self.tensor_keys.state_action_value).squeeze(-1)
+        loss = distance_loss(
+            current, target.expand_as(current), loss_function=self.loss_function
+        ).sum(0)
+        loss = self._reduce_loss(loss, tensordict=tensordict, weights=weights)
+        self._last_target = target
+        metadata = {
+            "td_error": (current - target).pow(2).detach(),
+            "next_state_value": q_next.detach(),
+            "pred_value": current.detach(),
+            "target_value": target.detach(),
+        }
+        return loss, metadata
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        """TD3's losses plus the detached bootstrap diagnostics (see the class docstring)."""
+        out = super().forward(tensordict)
+        self._add_diagnostics(out, self._last_target, tensordict)
+        return out
