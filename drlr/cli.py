@@ -36,14 +36,14 @@ def parse_pairs(
     for arg in args:
         key, sep, raw = arg.partition("=")
         if not sep:
-            raise DrlrError(f"drlr {command}: bad argument {arg!r}: use key=value")
+            raise DrlrError(f"bad argument {arg!r}: use key=value")
         if key.startswith("env."):
             env_overrides.append(arg)
         elif key in allowed:
             values[key] = yaml.safe_load(raw) if raw else None
         else:
             raise DrlrError(
-                f"drlr {command}: unknown key {key!r}; known keys: {', '.join(sorted(allowed))}, env.<key>"
+                f"unknown key {key!r}; known keys: {', '.join(sorted(allowed))}, env.<key>"
             )
     return values, env_overrides
 
@@ -53,7 +53,7 @@ def _env_config(env: str | None, env_overrides: list[str], command: str) -> dict
     from drlr.trainer import plain
 
     if not env:
-        raise DrlrError(f"drlr {command}: env=<task> is required (e.g. env=bucket_loading)")
+        raise DrlrError("env=<task> is required (e.g. env=bucket_loading)")
     return plain(compose([f"env={env}", *env_overrides]).env)
 
 
@@ -85,10 +85,10 @@ def cmd_eval(args: Sequence[str]) -> int:
     )
     if env_overrides:
         raise DrlrError(
-            "drlr eval: env.* overrides are not accepted; the checkpoint's env config is used"
+            "env.* overrides are not accepted; the checkpoint's env config is used"
         )
     if not opts["checkpoint"]:
-        raise DrlrError("drlr eval: checkpoint=<run dir or checkpoint dir> is required")
+        raise DrlrError("checkpoint=<run dir or checkpoint dir> is required")
     metrics, video = evaluate_checkpoint(
         str(opts["checkpoint"]), int(opts["episodes"]), opts["video"], opts["policy"], opts["seed"]
     )
@@ -102,7 +102,7 @@ def cmd_demos(args: Sequence[str]) -> int:
     from drlr.demos import record_demos
 
     if not args or args[0] != "record":
-        raise DrlrError("drlr demos: use `drlr demos record env=<task> n=<episodes> [out=<dir>]`")
+        raise DrlrError("use `drlr demos record env=<task> n=<episodes> [out=<dir>]`")
     allowed = {
         "env": None,
         "n": 10,
@@ -168,7 +168,7 @@ def cmd_ref(args: Sequence[str]) -> int:
 
     if not args or args[0] != "train":
         raise DrlrError(
-            "drlr ref: use `drlr ref train env=<task> demos=<dataset> [ref=bc|td3bc out=<file>]`"
+            "use `drlr ref train env=<task> demos=<dataset> [ref=bc|td3bc out=<file>]`"
         )
     allowed = {"env": None, "demos": None, "ref": "bc", "out": None, "seed": 0}
     opts, overrides = parse_pairs(args[1:], allowed, "ref train")
@@ -219,6 +219,9 @@ def build_parser() -> argparse.ArgumentParser:
 def _quiet_libraries() -> None:
     os.environ.setdefault("WANDB_SILENT", "true")
     os.environ.setdefault("MUJOCO_GL", "egl")
+    os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
+    import torchrl  # noqa: F401  (configures its logger on import; quiet it afterwards)
+
     logging.getLogger("torchrl").setLevel(logging.WARNING)
     import warnings
 

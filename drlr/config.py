@@ -9,11 +9,12 @@ saved in that run and applies the other overrides on top of it.
 
 from __future__ import annotations
 
+import re
 from collections.abc import Sequence
 from pathlib import Path
 
 import yaml
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig, OmegaConf, read_write
 from omegaconf.errors import OmegaConfBaseException
 
 from drlr import DrlrError
@@ -22,6 +23,24 @@ from drlr import DrlrError
 def _first_line(exc: BaseException) -> str:
     text = str(exc).strip().splitlines()
     return text[0] if text else type(exc).__name__
+
+
+def _explain(exc: BaseException) -> str:
+    """One line for a Hydra composition error: the bad key or choice, and what would be valid."""
+    lines = [ln.strip() for ln in str(exc).strip().splitlines() if ln.strip()]
+    first = lines[0] if lines else type(exc).__name__
+    match = re.search(r"Could not override '([^']+)'", first)
+    if match:
+        key = match.group(1)
+        return f"unknown config key '{key}': check its spelling against configs/train.yaml, or add it with +{key}=<value>"
+    match = re.search(r"Could not find '([^'/]+)/([^']+)'", first)
+    if match:
+        group, choice = match.groups()
+        text = str(exc)
+        block = text.split("Available options", 1)[-1].split("Config search path", 1)[0]
+        options = [ln.strip() for ln in block.splitlines()[1:] if ln.strip()]
+        return f"unknown {group} '{choice}': choose one of {', '.join(options)}"
+    return first
 
 
 def compose(overrides: Sequence[str] = (), config_name: str = "train") -> DictConfig:
@@ -40,7 +59,7 @@ def compose(overrides: Sequence[str] = (), config_name: str = "train") -> DictCo
         with initialize_config_module("drlr.configs", version_base=None):
             cfg = hydra_compose(config_name=config_name, overrides=overrides)
     except (HydraException, OmegaConfBaseException) as exc:
-        raise DrlrError(f"bad config override: {_first_line(exc)}") from exc
+        raise DrlrError(_explain(exc)) from exc
     finally:
         GlobalHydra.instance().clear()
     OmegaConf.set_struct(cfg, True)
@@ -69,6 +88,6 @@ def _resume_config(run_dir: str, overrides: list[str]) -> DictConfig:
             )
         except OmegaConfBaseException as exc:
             raise DrlrError(f"bad config override {override!r}: {_first_line(exc)}") from exc
-    with OmegaConf.read_write(cfg):
+    with read_write(cfg):
         cfg.resume = run_dir
     return cfg
