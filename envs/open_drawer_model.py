@@ -69,7 +69,9 @@ def franka_assets_dir() -> Path:
     """The Franka MJCF folder inside the installed gymnasium-robotics package."""
     spec = importlib.util.find_spec("gymnasium_robotics")
     if spec is None or spec.origin is None:
-        raise DrlrError("gymnasium-robotics is not installed: pip install 'gymnasium-robotics>=1.4'")
+        raise DrlrError(
+            "gymnasium-robotics is not installed: pip install 'gymnasium-robotics>=1.4'"
+        )
     path = Path(spec.origin).parent / "envs" / "assets" / "kitchen_franka" / "franka_assets"
     if not (path / "chain.xml").is_file():
         raise DrlrError(f"no Franka MJCF at {path}: reinstall gymnasium-robotics (>=1.4)")
@@ -132,10 +134,9 @@ def scene_spec() -> mujoco.MjSpec:
 
 
 def build_model(width: int = 84, height: int = 84) -> mujoco.MjModel:
-    """Compile the scene; the offscreen buffer is made at least ``width`` x ``height``."""
+    """Compile the scene with an offscreen buffer of exactly ``width`` x ``height`` pixels."""
     spec = scene_spec()
-    spec.visual.global_.offwidth = max(int(width), spec.visual.global_.offwidth)
-    spec.visual.global_.offheight = max(int(height), spec.visual.global_.offheight)
+    spec.visual.global_.offwidth, spec.visual.global_.offheight = int(width), int(height)
     return spec.compile()
 
 

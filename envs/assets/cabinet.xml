@@ -1,7 +1,8 @@
 <!-- drlr open-drawer scene: a cabinet with a prismatic top drawer and a handle.
      Geometry follows IsaacGymEnvs' sektion cabinet (FrankaCabinet): cabinet origin 0.4 m above the
      floor, top drawer joint at (0.0515, 0, 0.3172) in the cabinet frame, sliding 0..0.4 m along +x,
-     handle bar (0.014 x 0.15 x 0.02 m) centred 0.305 m in front of the drawer frame.
+     handle bar (0.014 x 0.15 x 0.02 m) centred 0.305 m in front of the drawer frame, at the height
+     of the original's drawer grasp point (0.3, 0.01, 0).
      The Franka Panda is attached at run time (drlr.envs.open_drawer_model) at (1, 0, 0), facing -x.
      Collision groups (IsaacGym filters -> MuJoCo bits): scene geoms contype=2 conaffinity=1, robot
      geoms contype=1 conaffinity=2, so robot-scene pairs collide while robot-robot and
@@ -11,7 +12,7 @@
   <option timestep="0.0016666666666666668" integrator="implicitfast"/>
   <visual>
     <quality shadowsize="0" offsamples="0"/>
-    <global offwidth="640" offheight="480"/>
+    <global offwidth="84" offheight="84"/>
   </visual>
 
   <default>
@@ -63,9 +64,9 @@
         <geom name="drawer_right" class="drawer" pos="-0.015 -0.355 -0.01" size="0.255 0.005 0.05"/>
         <geom name="drawer_back" class="drawer" pos="-0.265 0 -0.01" size="0.005 0.35 0.05"/>
         <!-- handle: bar along y, two standoffs to the front plate -->
-        <geom name="handle_bar" class="handle" pos="0.305 0 0.01" size="0.007 0.075 0.01"/>
-        <geom name="handle_post_left" class="handle" pos="0.279 0.065 0.01" size="0.019 0.006 0.006"/>
-        <geom name="handle_post_right" class="handle" pos="0.279 -0.065 0.01" size="0.019 0.006 0.006"/>
+        <geom name="handle_bar" class="handle" pos="0.305 0 0" size="0.007 0.075 0.01"/>
+        <geom name="handle_post_left" class="handle" pos="0.279 0.065 0" size="0.019 0.006 0.006"/>
+        <geom name="handle_post_right" class="handle" pos="0.279 -0.065 0" size="0.019 0.006 0.006"/>
         <!-- the original's drawer grasp point: (0.3, 0.01, 0) in the drawer frame -->
         <site name="drawer_grasp" pos="0.3 0.01 0" size="0.005" rgba="1 0 0 1" group="4"/>
       </body>
