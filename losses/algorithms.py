@@ -161,6 +161,7 @@ def _sac_family(
         eval_policy=evaluation,
         optimizers=sac_optimizers(loss, algo_cfg, algo_cfg.get("actor_update_interval", 1)),
         tau=algo_cfg["tau"],
+        reads_demo_rows=True,  # the loss weights demo rows itself (no boolean indexing)
         extras={"demo_gaussian": _demo_gaussian(algo_cfg, ctx)},
     )
 
@@ -212,6 +213,7 @@ def _td3_family(
             ),
         },
         tau=algo_cfg["tau"],
+        reads_demo_rows=True,  # the loss weights demo rows itself (no boolean indexing)
         extras={"demo_gaussian": _demo_gaussian(algo_cfg, ctx)},
     )
 

@@ -18,9 +18,9 @@ actor_update_interval: 1   # actor and temperature updated every k critic steps
 batch_size: 128            # online replay rows per gradient step (paper Appendix table)
 demo_batch_size: 128       # demo rows per step: the states s' of the DRLR comparison (authors' code)
 demos_in_loss: false       # demo rows only serve the comparison; critics train on replay (paper)
-demo_prefill: 128          # demo transitions copied into replay at the start (authors' code)
 grad_clip: 1.0             # gradient-norm clip per optimiser (authors' code)
 # selection (drlr.selection)
+uses_reference: true       # the trainer loads or trains a reference policy mu (ref=bc|td3bc)
 rule: drlr                 # drlr | drlr_per_sample | drlr_nearest | ibrl | ibrl_soft | none
 beta: 10.0                 # Boltzmann inverse temperature of ibrl_soft
 k: 5                       # drlr_nearest: number of nearest demo states per state

@@ -17,9 +17,9 @@ actor_update_interval: 5   # one actor update per env frame (IBRL: 5 critic upda
 batch_size: 128            # online replay rows per gradient step (paper Appendix table)
 demo_batch_size: 0         # demo rows per step (IBRL: demos go into replay, no oversampling)
 demos_in_loss: true        # demo rows, when sampled, train the losses like replay rows
-demo_prefill: all          # every demo transition is copied into replay (IBRL)
 grad_clip: 1.0             # gradient-norm clip per optimiser (null = off)
 # selection (drlr.selection)
+uses_reference: true       # the trainer loads or trains a reference policy mu (ref=bc|td3bc)
 rule: ibrl                 # drlr | drlr_per_sample | drlr_nearest | ibrl | ibrl_soft | none
 beta: 10.0                 # Boltzmann inverse temperature of ibrl_soft (IBRL, state tasks: 10)
 k: 5                       # drlr_nearest: number of nearest demo states per state

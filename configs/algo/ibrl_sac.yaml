@@ -17,10 +17,10 @@ utd: 1                     # gradient steps per env frame (paper: UTD 1)
 actor_update_interval: 1   # actor and temperature updated every k critic steps
 batch_size: 128            # online replay rows per gradient step (paper Appendix table)
 demo_batch_size: 0         # demo rows per step (IBRL: demos go into replay, no oversampling)
-demos_in_loss: false       # demo rows only serve the comparison; critics train on replay (paper)
-demo_prefill: all          # every demo transition is copied into replay (IBRL)
+demos_in_loss: true        # demo rows (prefilled into replay) train like replay rows (IBRL)
 grad_clip: 1.0             # gradient-norm clip per optimiser (authors' code)
 # selection (drlr.selection)
+uses_reference: true       # the trainer loads or trains a reference policy mu (ref=bc|td3bc)
 rule: ibrl                 # drlr | drlr_per_sample | drlr_nearest | ibrl | ibrl_soft | none
 beta: 10.0                 # Boltzmann inverse temperature of ibrl_soft
 k: 5                       # drlr_nearest: number of nearest demo states per state

@@ -18,9 +18,9 @@ actor_update_interval: 20  # one actor and temperature update per env frame (RLP
 batch_size: 128            # online rows per gradient step (RLPD: 256 in all, half online)
 demo_batch_size: 128       # demo rows per gradient step (RLPD: the other half)
 demos_in_loss: true        # demo rows train the critic and actor (RLPD)
-demo_prefill: 0            # demos are sampled from their own storage, not copied into replay
 grad_clip: null            # gradient-norm clip per optimiser (RLPD: none)
-rule: none                 # no reference policy, no selection
+uses_reference: false      # no reference policy (RLPD learns from the demo rows directly)
+rule: none                 # no selection: the RL policy acts and bootstraps
 eval_policy: rl            # evaluation acts with pi's mean
 actor_net:                 # policy network
   hidden: [256, 256]

@@ -1,0 +1,18 @@
+# TD3+BC reference policy mu (Fujimoto & Gu 2021): offline RL on the demo transitions, actor loss
+# -lambda Q(s, mu(s)) + (mu(s) - a)^2 with lambda = alpha / mean|Q|; robust to degraded demos.
+kind: td3bc                # bc | td3bc
+steps: 5000                # critic gradient steps
+lr: 3.0e-4                 # Adam learning rate (actor and critic)
+batch_size: 256            # demo transitions per step (all of them when fewer)
+alpha: 2.5                 # TD3+BC's alpha (2.5 as published; 0 would be plain BC)
+gamma: 0.99                # discount factor of the critic
+tau: 0.005                 # target soft-update rate
+policy_noise: 0.2          # target-policy smoothing noise std
+noise_clip: 0.5            # smoothing noise clip
+actor_update_interval: 2   # actor (and targets) updated every k critic steps
+net:                       # deterministic tanh policy
+  hidden: [256, 256]
+  activation: ReLU
+critic_net:                # Q network of the twin critics
+  hidden: [256, 256]
+  activation: ReLU

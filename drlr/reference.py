@@ -1,0 +1,234 @@
+"""Reference policies mu trained from demonstrations: BC and TD3+BC; their checkpoints.
+
+- ``bc``: behaviour cloning, min E_D ||mu(s) - a||^2 (the paper's L_BC);
+- ``td3bc``: TD3+BC (Fujimoto & Gu 2021) through TorchRL's ``TD3BCLoss``: actor loss
+  -lambda Q(s, mu(s)) + (mu(s) - a)^2 with lambda = alpha / mean|Q| and alpha = 2.5 (the authors'
+  latest code has alpha = 0 by accident, which is plain BC: not copied here).
+
+``train_reference(ref_cfg, demos, obs_dim, action_spec, seed)`` returns a frozen deterministic actor
+(reads ``observation``, writes ``action``). A checkpoint stores the weights, the ref config, the
+demo fingerprint and the specs; :func:`load_reference` refuses one that does not match the env or
+the demos with a one-line :class:`~drlr.DrlrError`.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import torch
+from tensordict import TensorDictBase
+from torch import nn
+from torchrl.data import Bounded
+from torchrl.modules import Actor
+from torchrl.objectives import SoftUpdate, TD3BCLoss, ValueEstimators
+
+from drlr import DrlrError
+from drlr.losses.factory import net_config
+from drlr.nets import make_critic, make_deterministic_actor
+
+KINDS = ("bc", "td3bc")
+FORMAT = "drlr-reference-v1"
+
+
+def _check(
+    ref_cfg: Mapping[str, Any], demos: TensorDictBase, obs_dim: int, action_spec: Bounded
+) -> str:
+    kind = ref_cfg.get("kind", "bc")
+    if kind not in KINDS:
+        raise DrlrError(f"unknown reference kind {kind!r}: choose one of {list(KINDS)}")
+    if demos is None or demos.shape[0] == 0:
+        raise DrlrError("a reference policy needs demonstrations: pass demos.path=<dataset>")
+    if (
+        demos["observation"].shape[-1] != obs_dim
+        or demos["action"].shape[-1] != action_spec.shape[-1]
+    ):
+        raise DrlrError(
+            f"demos have obs {demos['observation'].shape[-1]} / action {demos['action'].shape[-1]}, the env "
+            f"{obs_dim} / {action_spec.shape[-1]}: use demos recorded on this task"
+        )
+    return kind
+
+
+def _minibatches(n: int, batch_size: int, steps: int, generator: torch.Generator):
+    for _ in range(steps):
+        yield torch.randint(n, (min(batch_size, n),), generator=generator)
+
+
+def _train_bc(
+    actor: Actor, demos: TensorDictBase, ref_cfg: Mapping[str, Any], gen: torch.Generator
+) -> None:
+    opt = torch.optim.Adam(actor.parameters(), lr=ref_cfg.get("lr", 3e-4))
+    obs, act = demos["observation"], demos["action"]
+    for idx in _minibatches(
+        obs.shape[0], ref_cfg.get("batch_size", 256), ref_cfg.get("steps", 2000), gen
+    ):
+        loss = (actor.module(obs[idx]) - act[idx]).pow(2).sum(-1).mean()
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+
+
+def _train_td3bc(actor, demos, obs_dim, action_spec, ref_cfg, gen) -> None:
+    critic = make_critic(obs_dim, action_spec.shape[-1], net_config(ref_cfg.get("critic_net")))
+    loss = TD3BCLoss(
+        actor,
+        critic,
+        action_spec=action_spec,
+        alpha=ref_cfg.get("alpha", 2.5),
+        policy_noise=ref_cfg.get("policy_noise", 0.2),
+        noise_clip=ref_cfg.get("noise_clip", 0.5),
+        loss_function="l2",
+    )
+    loss.make_value_estimator(ValueEstimators.TD0, gamma=ref_cfg.get("gamma", 0.99))
+    updater = SoftUpdate(loss, tau=ref_cfg.get("tau", 0.005))
+    lr = ref_cfg.get("lr", 3e-4)
+    opt_q = torch.optim.Adam(list(loss.qvalue_network_params.flatten_keys().values()), lr=lr)
+    opt_pi = torch.optim.Adam(list(loss.actor_network_params.flatten_keys().values()), lr=lr)
+    data = demos.select("observation", "action", "next").exclude("is_demo")
+    every = ref_cfg.get("actor_update_interval", 2)
+    steps = ref_cfg.get("steps", 2000)
+    for i, idx in enumerate(
+        _minibatches(data.shape[0], ref_cfg.get("batch_size", 256), steps, gen)
+    ):
+        batch = data[idx]
+        q_loss, _ = loss.qvalue_loss(batch)
+        opt_q.zero_grad(set_to_none=True)
+        q_loss.backward()
+        opt_q.step()
+        if i % every == 0:
+            pi_loss, _ = loss.actor_loss(batch)
+            opt_pi.zero_grad(set_to_none=True)
+            pi_loss.backward()
+            opt_pi.step()
+            updater.step()
+
+
+class Standardize(nn.Module):
+    """(s - mean) / std with the demo statistics as buffers (saved in the checkpoint)."""
+
+    def __init__(self, obs_dim: int) -> None:
+        super().__init__()
+        self.register_buffer("mean", torch.zeros(obs_dim))
+        self.register_buffer("std", torch.ones(obs_dim))
+
+    def fit(self, states: torch.Tensor) -> None:
+        self.mean.copy_(states.mean(0))
+        self.std.copy_(
+            states.std(0).clamp_min(1e-3) if states.shape[0] > 1 else torch.ones_like(self.std)
+        )
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return (x - self.mean) / self.std
+
+
+def build_reference(ref_cfg: Mapping[str, Any], obs_dim: int, action_spec: Bounded) -> Actor:
+    """An untrained reference network of the configured shape, its input standardised."""
+    actor = make_deterministic_actor(obs_dim, action_spec, net_config(ref_cfg.get("net")))
+    actor.module = nn.Sequential(Standardize(obs_dim), actor.module)
+    return actor
+
+
+def freeze(module: Actor) -> Actor:
+    """Evaluation mode, no gradients: the reference policy is never trained by RL."""
+    module.requires_grad_(False)
+    return module.eval()
+
+
+def train_reference(
+    ref_cfg: Mapping[str, Any],
+    demos: TensorDictBase,
+    obs_dim: int,
+    action_spec: Bounded,
+    seed: int = 0,
+) -> Actor:
+    """Train mu on the demo transitions (``ref_cfg["kind"]``: bc | td3bc); return it frozen."""
+    kind = _check(ref_cfg, demos, obs_dim, action_spec)
+    torch.manual_seed(seed)
+    gen = torch.Generator().manual_seed(seed)
+    actor = build_reference(ref_cfg, obs_dim, action_spec)
+    demos = demos.detach()
+    actor.module[0].fit(demos["observation"])
+    if kind == "bc":
+        _train_bc(actor, demos, ref_cfg, gen)
+    else:
+        _train_td3bc(actor, demos, obs_dim, action_spec, ref_cfg, gen)
+    return freeze(actor)
+
+
+def save_reference(
+    path: str | os.PathLike,
+    module: Actor,
+    ref_cfg: Mapping[str, Any],
+    fingerprint: str | None,
+    obs_dim: int,
+    action_spec: Bounded,
+) -> Path:
+    """Write the checkpoint atomically (a temp file in the same folder, then rename)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    payload = {
+        "format": FORMAT,
+        "ref_cfg": dict(ref_cfg),
+        "fingerprint": fingerprint,
+        "obs_dim": int(obs_dim),
+        "action_low": action_spec.space.low.detach().cpu().clone(),
+        "action_high": action_spec.space.high.detach().cpu().clone(),
+        "state_dict": {k: v.detach().cpu() for k, v in module.state_dict().items()},
+    }
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
+    os.close(fd)
+    try:
+        torch.save(payload, tmp)
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.remove(tmp)
+    return path
+
+
+def _read(path: Path) -> dict[str, Any]:
+    if not path.is_file():
+        raise DrlrError(f"reference checkpoint {path} not found: train one with `drlr ref train`")
+    try:
+        payload = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as err:  # a truncated or foreign file
+        raise DrlrError(
+            f"{path} is not a drlr reference checkpoint ({type(err).__name__})"
+        ) from err
+    if not isinstance(payload, dict) or payload.get("format") != FORMAT:
+        raise DrlrError(f"{path} is not a drlr reference checkpoint (expected format {FORMAT})")
+    return payload
+
+
+def load_reference(
+    path: str | os.PathLike, obs_dim: int, action_spec: Bounded, fingerprint: str | None = None
+) -> Actor:
+    """Load a frozen reference policy; refuse one trained for other specs or other demos."""
+    path = Path(path)
+    payload = _read(path)
+    low, high = action_spec.space.low.cpu(), action_spec.space.high.cpu()
+    if payload["obs_dim"] != obs_dim:
+        raise DrlrError(
+            f"reference {path} was trained for observations of size {payload['obs_dim']}, the env has {obs_dim}: "
+            "retrain it on this task (drlr ref train)"
+        )
+    same_box = payload["action_low"].shape == low.shape and bool(
+        torch.equal(payload["action_low"], low) and torch.equal(payload["action_high"], high)
+    )
+    if not same_box:
+        raise DrlrError(
+            f"reference {path} was trained for actions in [{payload['action_low'].tolist()}, "
+            f"{payload['action_high'].tolist()}], the env's box differs: retrain it on this task"
+        )
+    if fingerprint is not None and payload["fingerprint"] != fingerprint:
+        raise DrlrError(
+            f"reference {path} was trained on demos {payload['fingerprint']}, these are {fingerprint}: "
+            "retrain it on these demos or pass the original demos.path"
+        )
+    module = build_reference(payload["ref_cfg"], obs_dim, action_spec)
+    module.load_state_dict(payload["state_dict"])
+    return freeze(module)
