@@ -51,7 +51,10 @@ _FACTORY_KEYS = frozenset(
     {"name", "max_episode_steps", "num_envs", "success_on_termination", "task_metrics"}
     | {"task_defaults"}
 )
-_TASK_KEYS = ("reward", "reset_noise", "render_width", "render_height")
+_TASK_KEYS = ("reward", "reset_noise", "render_width", "render_height", "render_geoms")
+# Geom groups drawn by render(): the Franka's visual meshes (group 0, ~134k triangles) or its
+# collision meshes and pads (group 3, ~2.4k triangles, about twice the frame rate on llvmpipe).
+_RENDER_GROUPS = {"visual": (1, 1, 1, 0, 0, 0), "collision": (0, 1, 1, 1, 0, 0)}
 
 
 class OpenDrawerEnv(EnvBase):
@@ -64,6 +67,8 @@ class OpenDrawerEnv(EnvBase):
         reward: ``"dense"`` (the original) or ``"sparse"`` (the paper: distance gain 0).
         reset_noise: width of the uniform joint noise at reset (0.25: +-0.125 rad per joint).
         render_width, render_height: size of :meth:`render` frames.
+        render_geoms: ``"visual"`` (the robot's visual meshes) or ``"collision"`` (its collision
+            meshes: coarser, faster to render).
 
     Example:
         >>> env = OpenDrawerEnv(num_envs=2, seed=0)
@@ -84,13 +89,18 @@ class OpenDrawerEnv(EnvBase):
         reset_noise: float = 0.25,
         render_width: int = 84,
         render_height: int = 84,
+        render_geoms: str = "visual",
     ) -> None:
         _check_args(num_envs, reward, reset_noise, render_width, render_height)
+        if render_geoms not in _RENDER_GROUPS:
+            raise DrlrError(f"render_geoms must be 'visual' or 'collision', got {render_geoms!r}")
         batch = torch.Size([]) if num_envs == 1 else torch.Size([num_envs])
         super().__init__(device=device, batch_size=batch)
         self.num_envs, self.reward_type, self.reset_noise = int(num_envs), reward, reset_noise
         self.scales = RewardScales(dist=0.0) if reward == "sparse" else RewardScales()
         self.render_size = (int(render_width), int(render_height))
+        self._scene_option = mujoco.MjvOption()
+        self._scene_option.geomgroup[:] = _RENDER_GROUPS[render_geoms]
         self.model = om.build_model(*self.render_size)
         self.datas = [mujoco.MjData(self.model) for _ in range(self.num_envs)]
         self._index_model()
@@ -204,11 +214,35 @@ class OpenDrawerEnv(EnvBase):
             d.ctrl[:] = target
             mujoco.mj_step(self.model, d, nstep=SUBSTEPS)
         self._steps += 1
+        return self._evaluate(action)
+
+    def _evaluate(self, action: np.ndarray) -> TensorDictBase:
         state = self._gather()
         terms = reward_terms(state, action, self.scales)
         terminated = state["drawer_pos"] > SUCCESS_OPENING
         truncated = self._steps >= HORIZON
         return self._output(state, terms, total_reward(terms), terminated, truncated)
+
+    # ----------------------------------------------------------------------------- hand-set states
+    def set_state(self, qpos, drawer_pos: float = 0.0, qvel=None, index: int = 0) -> None:
+        """Hand-set simulation ``index``: robot joints ``qpos`` (9: rad, fingers m, this model's
+        convention), drawer opening (m) and optional joint velocities; targets are set to ``qpos``.
+        """
+        qpos = np.asarray(qpos, dtype=np.float64).reshape(ACT_DIM)
+        d = self.datas[index]
+        d.qpos[self._qadr], d.qpos[self._drawer_qadr] = qpos, float(drawer_pos)
+        d.qvel[:] = 0.0
+        if qvel is not None:
+            d.qvel[self._dadr] = np.asarray(qvel, dtype=np.float64).reshape(ACT_DIM)
+        d.ctrl[:] = qpos
+        self._targets[index] = qpos
+        mujoco.mj_forward(self.model, d)
+
+    def state_tensordict(self, action=None) -> TensorDictBase:
+        """What a step would output for the current states (observation, reward, its terms,
+        flags), without stepping; ``action`` (default zeros) enters the action penalty."""
+        act = np.zeros((self.num_envs, ACT_DIM)) if action is None else np.asarray(action)
+        return self._evaluate(np.clip(act.reshape(self.num_envs, ACT_DIM), -1.0, 1.0))
 
     def _output(self, state, terms, reward, terminated, truncated) -> TensorDictBase:
         floats = {
@@ -246,7 +280,9 @@ class OpenDrawerEnv(EnvBase):
             width, height = self.render_size
             self._renderer = mujoco.Renderer(self.model, height=height, width=width)
             self._camera = _default_camera()
-        self._renderer.update_scene(self.datas[index], camera=self._camera)
+        self._renderer.update_scene(
+            self.datas[index], camera=self._camera, scene_option=self._scene_option
+        )
         self._renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = False
         self._renderer.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = False
         return self._renderer.render()

@@ -18,11 +18,13 @@ null-space pull to the default posture) and the action into the accumulated join
 ``action = (q_goal - joint_target) / (speed_scale * dt * 7.5)``, clipped to [-1, 1].
 
 Demo quality (the paper's robustness study): ``quality="expert"``; ``"noisy"`` adds Gaussian noise
-of std ``noise`` to the expert's action (then clips to [-1, 1]); ``"mixed50"`` replaces the action
-by a uniform random action in [-1, 1]^9 on alternate blocks of ``mixed_block`` (10) steps of every
-episode, counted by ``episode_step``: steps 0-9 random, 10-19 expert, 20-29 random, ...; so an
-episode of T transitions has exactly T/2 random ones when T is a multiple of 20 (500-step
-time-outs) and within 10 of T/2 otherwise. ``noise`` also applies to the expert's blocks.
+of std ``noise`` to the expert's action (then clips to [-1, 1]); ``"mixed50"`` takes the action of a
+uniform random policy (U[-1, 1]^9) on alternate blocks of ``mixed_block`` steps of every episode,
+counted by the env's ``episode_step`` (0 at reset): with the default ``mixed_block=1`` the
+transitions leaving steps 0, 2, 4, ... are random and those leaving steps 1, 3, 5, ... are the
+expert's, so an episode of T transitions holds ceil(T/2) random ones. (Blocks of 2 or more random
+steps drive the arm away faster than the expert recovers: it then never opens the drawer.)
+``noise`` also applies to the expert's transitions of mixed50.
 """
 
 from __future__ import annotations
@@ -67,7 +69,7 @@ class OpenDrawerExpert(TensorDictModuleBase):
         noise: std of the Gaussian noise added to the expert's actions.
         seed: seed of the noise and of the random actions.
         quality: ``"expert"``, ``"noisy"`` or ``"mixed50"``.
-        mixed_block: block length (steps) of the alternating random/expert blocks of mixed50.
+        mixed_block: length (steps) of the alternating random / expert blocks of mixed50.
 
     Example:
         >>> from drlr.envs.open_drawer import OpenDrawerEnv
@@ -87,7 +89,7 @@ class OpenDrawerExpert(TensorDictModuleBase):
         noise: float = 0.0,
         seed: int = 0,
         quality: str = "expert",
-        mixed_block: int = 10,
+        mixed_block: int = 1,
     ) -> None:
         super().__init__()
         if quality not in QUALITIES:

@@ -1,0 +1,16 @@
+# Open drawer (IsaacGymEnvs FrankaCabinet in MuJoCo): a Franka Panda opens a cabinet's top drawer;
+# 23-dim observation, 9-dim accumulated joint-target action. Docs: docs/envs/open_drawer.md.
+name: open_drawer              # project task (drlr.envs.open_drawer:make_open_drawer_env)
+max_episode_steps: null        # the env truncates itself after 500 steps (the original's episode)
+num_envs: 1                    # MuJoCo simulations batched in one env (per collector worker)
+success_on_termination: true   # termination = drawer opened past 0.39 m = success
+task_metrics: [drawer_opening] # per-step entries logged as task metrics (metres)
+reward: dense                  # dense: the original's reward; sparse: distance gain 2.0 -> 0 (paper)
+reset_noise: 0.25              # width of the uniform joint noise at reset (+-0.125 rad per joint)
+render_width: 84               # offscreen frame width (pixels) of env.render()
+render_height: 84              # offscreen frame height (pixels); use e.g. 480x360 for videos
+render_geoms: visual           # robot meshes drawn: visual (detailed) or collision (coarse, faster)
+task_defaults:                 # the paper's per-task training settings (Appendix table)
+  replay_capacity: 300000      # online replay buffer size
+  alpha_init: 0.1              # initial SAC entropy temperature
+  fixed_alpha: false           # learn the temperature (target entropy -|A|)
