@@ -1,0 +1,432 @@
+"""Bucket loading: a wheel loader filling its bucket from a pile (the paper's industrial task).
+
+A batched, pure-torch TorchRL environment (paper, sections "Real industrial applications",
+"Bucket-media simulation", "DRLR implementation"). The paper's IsaacGym particle simulator is not
+public; this env keeps the paper's observation, action, phases, controllers, domain randomisation
+and sparse reward, and replaces the particles by the Fundamental Earthmoving Equation on a planar
+pile (:mod:`drlr.envs.bucket_soil`) and the Appendix's joint dynamics and controllers
+(:mod:`drlr.envs.bucket_dynamics`).
+
+- observation ``[q1, q2, L_a, tau_e]``: boom angle and bucket attitude (rad, IMU angles), advance
+  length of the loader since the episode start (m), estimated external load torque on the boom
+  scaled by ``TAU_SCALE`` and clipped to [-1, 1]; white noise U(-1e-4, 1e-4) on each entry.
+- action ``[q_d1, q_d2, tau_d]`` in [-1, 1]^3: boom and bucket position references normalised
+  over the joint ranges (q_d1 = -1 boom down, +1 full lift; q_d2 = -1 fully racked back, +1
+  tilted forward) and the admittance torque reference ``tau_d = a3 * TAU_SCALE`` (P1 only).
+- phases (eq. phase): P1 while ``q_d2 > -0.5`` (admittance control, the loader advances at its
+  randomised constant speed); once ``q_d2 <= -0.5`` the env latches P2&P3 (inverse-dynamics
+  position control, the loader stops).
+- reward: the paper's sparse reward (see :func:`sparse_reward`) or a dense potential-shaped
+  variant (:func:`dense_shaping`). Episodes last ``horizon`` steps at 10 Hz and end truncated.
+
+Extra output entries (all ``[N, 1]``): ``success`` (bool), ``fill_rate`` (true bucket volume over
+capacity), ``end_pose_error`` (joint-space distance to the end pose, rad), ``phase`` (bool, True
+in P2&P3) and ``edge_depth`` (m, vertical depth of the cutting edge below the pile surface, <= 0
+outside the pile). The scripted expert reads ``fill_rate``, ``phase`` and ``edge_depth`` (what an
+operator sees); policies only see ``observation``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+from typing import Any
+
+import numpy as np
+import torch
+from tensordict import TensorDict, TensorDictBase
+from torchrl.data import Bounded, Categorical, Composite, Unbounded
+from torchrl.envs import EnvBase
+
+from drlr import DrlrError
+from drlr.envs.bucket_dynamics import LoaderModel, LoaderParams
+from drlr.envs.bucket_soil import (
+    GRAVITY,
+    cut_depth,
+    fee_magnitude,
+    hold_fraction,
+    n_gamma,
+    resultant_direction,
+)
+
+CONTROL_DT = 0.1  # s, the paper's 10 Hz sensor and control rate
+TAU_SCALE = 700e3  # N m, scale of the observed load torque and of tau_d (the boom's torque limit)
+PHASE_THRESHOLD = -0.5  # eq. phase: P1 while q_d2 > -0.5
+PILE_HEIGHT = 3.0  # m, flat top of the pile (taller than the hinge pin at dig height)
+FLAT_HOLD = 0.6  # fraction of the heaped load a level bucket keeps out of the pile
+RACK_PITCH = 0.7  # rad of rack-back at which the bucket holds its full heaped load
+DENSE_SCALE = 10.0  # weight of the potential difference in the dense reward
+
+# Domain randomisation (paper, Table domran) and the materials' internal friction angle (Das,
+# "Principles of Geotechnical Engineering", typical phi: dense sand 32-38 deg, gravel 36-42 deg).
+MATERIALS = {"sand": (1700.0, math.radians(34.0)), "stone": (2600.0, math.radians(40.0))}
+DENSITY_SPREAD = 100.0  # kg/m^3, +-
+SLOPES_DEG = (25.0, 45.0, 55.0)  # pile geometries
+FRICTION_RANGE = (0.3, 0.4)  # particle (soil-tool) friction coefficient
+SPEED_RANGE = (0.4, 0.8)  # m/s, loader approach speed (1.5-3 km/h)
+GAP_RANGE = (0.3, 1.0)  # m, cutting edge to pile toe at the start
+SETTINGS = ("train", "sand", "stone")
+
+DEFAULTS: dict[str, Any] = {
+    "reward": "sparse",
+    "admittance": "one_sided",
+    "setting": "train",
+    "horizon": 150,
+    "reward_window": 50,
+    "obs_noise": 1e-4,
+    "substeps": 5,
+    "tau_sat": 180e3,
+}
+_CHOICES = {
+    "reward": ("sparse", "dense"),
+    "admittance": ("one_sided", "two_sided"),
+    "setting": SETTINGS,
+}
+
+
+def sparse_reward(
+    r_fill: torch.Tensor, r_end: torch.Tensor, t: torch.Tensor, horizon: int, window: int
+) -> torch.Tensor:
+    """The paper's sparse reward (section "DRLR implementation").
+
+    ``r_t = R_f + R_e`` on each of the final ``window`` steps (``t > horizon - window``, ``t`` the
+    number of steps taken), replaced by ``-10`` at the final step when the episode fails
+    (``R_f < 0.5`` or ``R_e < 0.5``: below half their maximum of 1), ``0`` otherwise. Holding a full
+    bucket at the end pose earns up to ``2 * window`` (100, the scale of the paper's returns).
+    """
+    r = torch.where(t > horizon - window, r_fill + r_end, torch.zeros_like(r_fill))
+    fail = (r_fill < 0.5) | (r_end < 0.5)
+    return torch.where((t >= horizon) & fail, torch.full_like(r, -10.0), r)
+
+
+def dense_shaping(potential: torch.Tensor, potential_prev: torch.Tensor) -> torch.Tensor:
+    """Potential-based shaping (Ng et al. 1999) added to the sparse reward by ``reward: dense``.
+
+    ``Phi = fill_rate + R_e``; shaping ``DENSE_SCALE * (Phi_t - Phi_{t-1})`` keeps the optimal
+    policy of the sparse task.
+    """
+    return DENSE_SCALE * (potential - potential_prev)
+
+
+def fill_reward_from_torque(
+    tau_load: torch.Tensor,
+    density: torch.Tensor,
+    q1: torch.Tensor,
+    boom_length: float,
+    capacity: float,
+) -> torch.Tensor:
+    """``R_f = V / V_max`` with ``V = tau_e / (rho g l1 cos q1)``, clipped to [0, 1].
+
+    The paper's ``V = tau_e / (rho g l1)`` holds for a horizontal boom; with absolute joint angles
+    the payload's lever about the boom pivot is exactly ``l1 cos q1``.
+    """
+    v = tau_load / (density * GRAVITY * boom_length * torch.cos(q1))
+    return (v / capacity).clamp(0.0, 1.0)
+
+
+def end_reward(
+    q: torch.Tensor, q_end: torch.Tensor, d_max: torch.Tensor
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """``R_e = 1 - d / d_max`` with ``d`` the joint-space distance to the end pose; returns (R_e, d)."""
+    d = (q - q_end).norm(dim=-1, keepdim=True)
+    return 1.0 - d / d_max, d
+
+
+class BucketLoadingEnv(EnvBase):
+    """Batched wheel-loader bucket filling (see the module docstring for the task)."""
+
+    task_metrics = ("fill_rate", "end_pose_error")
+    batch_locked = True
+
+    def __init__(
+        self,
+        num_envs: int = 1,
+        seed: int = 0,
+        device: str | torch.device = "cpu",
+        **task_kwargs: Any,
+    ):
+        cfg = _check_kwargs(task_kwargs)
+        super().__init__(device=device, batch_size=torch.Size([num_envs]))
+        self.cfg = cfg
+        self.params = replace(LoaderParams(), tau_sat=float(cfg["tau_sat"]))
+        self.model = LoaderModel(self.params, device=self.device)
+        self.horizon, self.window = int(cfg["horizon"]), int(cfg["reward_window"])
+        self.substeps, self.obs_noise = int(cfg["substeps"]), float(cfg["obs_noise"])
+        self.two_sided = cfg["admittance"] == "two_sided"
+        self.dense = cfg["reward"] == "dense"
+        self._make_specs()
+        self._init_state()
+        self.set_seed(seed)
+
+    # ------------------------------------------------------------------ specs and state
+    def _make_specs(self) -> None:
+        b, dev = self.batch_size, self.device
+        flag = lambda: Categorical(2, shape=(*b, 1), dtype=torch.bool, device=dev)  # noqa: E731
+        metric = lambda: Unbounded(shape=(*b, 1), dtype=torch.float32, device=dev)  # noqa: E731
+        self.observation_spec = Composite(
+            observation=Unbounded(shape=(*b, 4), dtype=torch.float32, device=dev),
+            success=flag(),
+            fill_rate=metric(),
+            end_pose_error=metric(),
+            phase=flag(),
+            edge_depth=metric(),
+            shape=b,
+        )
+        self.action_spec = Bounded(
+            low=-1.0, high=1.0, shape=(*b, 3), dtype=torch.float32, device=dev
+        )
+        self.reward_spec = Unbounded(shape=(*b, 1), dtype=torch.float32, device=dev)
+        self.done_spec = Composite(done=flag(), terminated=flag(), truncated=flag(), shape=b)
+
+    def _init_state(self) -> None:
+        n, dev, p = self.batch_size[0], self.device, self.params
+        z1 = lambda: torch.zeros(n, 1, device=dev)  # noqa: E731
+        z2 = lambda: torch.zeros(n, 2, device=dev)  # noqa: E731
+        self.q, self.qd, self.q_ref, self.tau_hat, self.q_init = z2(), z2(), z2(), z2(), z2()
+        self.qf, self.qfd, self.x_load, self.volume, self.soil_fx = z1(), z1(), z1(), z1(), z1()
+        self.density, self.phi, self.delta, self.v0, self.toe = z1(), z1(), z1(), z1(), z1()
+        self.tan_b, self.sin_b, self.cos_b, self.d_max, self.potential = (
+            z1(),
+            z1(),
+            z1(),
+            z1(),
+            z1(),
+        )
+        self.t = torch.zeros(n, 1, dtype=torch.long, device=dev)
+        self.phase = torch.zeros(n, 1, dtype=torch.bool, device=dev)
+        self.act_lo = torch.tensor([p.boom_min, p.bucket_range[0]], device=dev)
+        self.act_span = torch.tensor(
+            [p.boom_max - p.boom_min, p.bucket_range[1] - p.bucket_range[0]], device=dev
+        )
+        self.q_end = torch.tensor([p.boom_max, p.bucket_range[0]], device=dev)  # action (+1, -1)
+
+    def _set_seed(self, seed: int | None) -> None:
+        self.rng = torch.Generator(device=self.device).manual_seed(int(seed or 0))
+
+    # ------------------------------------------------------------------ reset
+    def _uniform(self, lo: float, hi: float, cols: int = 1) -> torch.Tensor:
+        u = torch.rand(self.batch_size[0], cols, generator=self.rng, device=self.device)
+        return lo + (hi - lo) * u
+
+    def _sample_episode(self) -> dict[str, torch.Tensor]:
+        """Draw every randomised quantity for all envs (the caller keeps the reset ones)."""
+        n, p = self.batch_size[0], self.params
+        setting = self.cfg["setting"]
+        stone = (
+            self._uniform(0, 1) < 0.5
+            if setting == "train"
+            else torch.full((n, 1), setting == "stone")
+        )
+        stone = stone.to(self.device)
+        (rho_s, phi_s), (rho_t, phi_t) = MATERIALS["sand"], MATERIALS["stone"]
+        density = torch.where(stone, rho_t, rho_s) + self._uniform(-DENSITY_SPREAD, DENSITY_SPREAD)
+        slope_idx = torch.randint(len(SLOPES_DEG), (n, 1), generator=self.rng, device=self.device)
+        beta = torch.tensor(SLOPES_DEG, device=self.device).deg2rad()[slope_idx]
+        q = torch.cat([p.boom_min + self._uniform(0.0, 0.04), self._uniform(-0.05, 0.05)], -1)
+        edge_x = p.pivot_x + self.model.point(q, p.edge)[0]
+        return {
+            "density": density,
+            "phi": torch.where(stone, phi_t, phi_s),
+            "delta": torch.atan(self._uniform(*FRICTION_RANGE)),
+            "v0": self._uniform(*SPEED_RANGE),
+            "toe": edge_x + self._uniform(*GAP_RANGE),
+            "tan_b": torch.tan(beta),
+            "sin_b": torch.sin(beta),
+            "cos_b": torch.cos(beta),
+            "q": q,
+        }
+
+    def _reset(self, tensordict: TensorDictBase | None, **kwargs: Any) -> TensorDictBase:
+        mask = None if tensordict is None else tensordict.get("_reset", None)
+        if mask is None:
+            mask = torch.ones(*self.batch_size, 1, dtype=torch.bool, device=self.device)
+        mask = mask.reshape(*self.batch_size, 1)
+        new = self._sample_episode()
+        for name in ("density", "phi", "delta", "v0", "toe", "tan_b", "sin_b", "cos_b"):
+            setattr(self, name, torch.where(mask, new[name], getattr(self, name)))
+        zero2 = torch.zeros_like(self.q)
+        self.q = torch.where(mask, new["q"], self.q)
+        self.q_init, self.q_ref = (
+            torch.where(mask, new["q"], self.q_init),
+            torch.where(mask, new["q"], self.q_ref),
+        )
+        self.qd, self.tau_hat = (
+            torch.where(mask, zero2, self.qd),
+            torch.where(mask, zero2, self.tau_hat),
+        )
+        for name in ("qf", "qfd", "x_load", "volume", "soil_fx"):
+            setattr(self, name, torch.where(mask, 0.0, getattr(self, name)))
+        self.t = torch.where(mask, 0, self.t)
+        self.phase = self.phase & ~mask
+        d0 = (self.q - self.q_end).norm(dim=-1, keepdim=True)
+        self.d_max = torch.where(mask, d0, self.d_max)
+        self.potential = torch.where(mask, 0.0, self.potential)
+        return self._output(reward=None)
+
+    # ------------------------------------------------------------------ step
+    def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
+        a = tensordict.get("action").clamp(-1.0, 1.0)
+        q_cmd = self.act_lo + self.act_span * (a[:, :2] + 1.0) * 0.5
+        tau_d = a[:, 2:] * TAU_SCALE
+        self.phase = self.phase | (a[:, 1:2] <= PHASE_THRESHOLD)
+        p1 = (~self.phase).float()
+        edge_x0 = self._edge_world(self.q)[0]
+        soil = self._soil_step_constants()
+        dt = CONTROL_DT / self.substeps
+        for _ in range(self.substeps):
+            self._substep(q_cmd, tau_d, p1, soil, dt)
+        self._update_fill(edge_x0)
+        self.t = self.t + 1
+        return self._output(reward=True)
+
+    def _soil_step_constants(self) -> dict[str, torch.Tensor]:
+        """FEE factor and resultant direction for this control step (they vary slowly with pitch)."""
+        pitch = -self.q[:, 1:]
+        alpha = (0.5 * math.pi - pitch).clamp(0.3, math.pi - 0.15)
+        alpha = torch.minimum(alpha, math.pi - 0.15 - self.delta - self.phi)
+        ex, ez = resultant_direction(pitch, self.delta)
+        return {"ngamma": n_gamma(alpha, self.phi, self.delta), "ex": ex, "ez": ez}
+
+    def _edge_world(self, q: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        x, z = self.model.point(q, self.params.edge)[:2]
+        return self.x_load + self.params.pivot_x + x, self.params.pivot_z + z
+
+    def _substep(
+        self, q_cmd: torch.Tensor, tau_d: torch.Tensor, p1: torch.Tensor, soil: dict, dt: float
+    ) -> None:
+        """One physics substep: soil force, observer, admittance, controller, integration."""
+        p, m = self.params, self.model
+        ex, ez = soil["ex"], soil["ez"]
+        x, z, jx1, jz1, jx2, jz2 = m.point(self.q, p.edge)
+        x = self.x_load + p.pivot_x + x
+        z = p.pivot_z + z
+        _, depth, _ = cut_depth(x, z, self.toe, self.tan_b, self.cos_b, PILE_HEIGHT)
+        force = fee_magnitude(depth, self.density, p.bucket_width, soil["ngamma"])
+        a_vec = torch.cat([jx1 * ex + jz1 * ez, jx2 * ex + jz2 * ez], -1)  # J^T e
+        v_cmd = p1 * self.v0  # the drive pushes at the commanded speed, stalled or not
+        qd1, qd2 = self.qd[:, :1], self.qd[:, 1:]
+        v_into = -((jx1 * qd1 + jx2 * qd2 + v_cmd) * ex + (jz1 * qd1 + jz2 * qd2) * ez)
+        sat = (v_into >= p.v_gate).float()
+        damp = force / p.v_gate * (v_into > 0).float() * (1.0 - sat)
+        f_now = force * sat + damp * v_into.clamp_min(0.0)
+        payload = m.payload_torque(self.q, self.density * self.volume)
+        tau_e = f_now * a_vec + payload
+        self.tau_hat = self.tau_hat + (p.observer_gain * dt) * (tau_e - self.tau_hat)
+        self._admittance(tau_d, p1, dt)
+        self.soil_fx = f_now * ex
+        target = torch.maximum(
+            torch.minimum(q_cmd + torch.cat([self.qf, torch.zeros_like(self.qf)], -1), m.q_hi),
+            m.q_lo,
+        )
+        step = torch.maximum(torch.minimum(target - self.q_ref, m.rate_max * dt), -m.rate_max * dt)
+        self.q_ref = self.q_ref + step
+        tau = m.inverse_dynamics(self.q, self.qd, self.q_ref, step / dt, self.tau_hat)
+        tau_ext = (force * sat - damp * v_cmd * ex) * a_vec + payload
+        qd_new = m.forward_velocity(self.q, self.qd, tau, tau_ext, damp, a_vec, dt)
+        self.q, self.qd = m.clamp_joints(self.q + dt * qd_new, qd_new)
+        resist = (-self.soil_fx).clamp_min(0.0)
+        droop = ((p.traction_max - resist) / (p.traction_droop * p.traction_max)).clamp(0.0, 1.0)
+        self.x_load = self.x_load + dt * v_cmd * droop
+
+    def _admittance(self, tau_d: torch.Tensor, p1: torch.Tensor, dt: float) -> None:
+        """Integrate the boom-reference correction (P1 only; held in P2&P3)."""
+        acc, active = self.model.admittance_accel(
+            -self.tau_hat[:, :1], tau_d, self.qf, self.qfd, self.two_sided
+        )
+        self.qfd = (self.qfd + dt * acc) * active.float() * p1
+        self.qf = self.qf + dt * self.qfd
+
+    def _update_fill(self, edge_x0: torch.Tensor) -> None:
+        """Swept-area fill, capped at capacity; spill to the pitch's hold fraction out of the pile."""
+        p = self.params
+        x, z = self._edge_world(self.q)
+        d_vert, _, _ = cut_depth(x, z, self.toe, self.tan_b, self.cos_b, PILE_HEIGHT)
+        dx = x - edge_x0
+        gain = p.bucket_width * d_vert.clamp_min(0.0) * dx.clamp_min(0.0)
+        volume = (self.volume + gain).clamp_max(p.capacity)
+        hold = p.capacity * hold_fraction(-self.q[:, 1:], FLAT_HOLD, RACK_PITCH)
+        self.volume = torch.where(d_vert > 0, volume, torch.minimum(volume, hold))
+
+    # ------------------------------------------------------------------ outputs
+    def _output(self, reward: bool | None) -> TensorDictBase:
+        p = self.params
+        tau_load = -self.tau_hat[:, :1]
+        r_fill = fill_reward_from_torque(
+            tau_load, self.density, self.q[:, :1], p.boom_length, p.capacity
+        )
+        r_end, dist = end_reward(self.q, self.q_end, self.d_max)
+        obs = torch.cat([self.q, self.x_load, (tau_load / TAU_SCALE).clamp(-1.0, 1.0)], -1)
+        if self.obs_noise > 0:
+            obs = obs + self.obs_noise * (
+                2 * torch.rand(obs.shape, generator=self.rng, device=self.device) - 1
+            )
+        truncated = self.t >= self.horizon
+        fill_rate = self.volume / p.capacity
+        x, z = self._edge_world(self.q)
+        depth = cut_depth(x, z, self.toe, self.tan_b, self.cos_b, PILE_HEIGHT)[0]
+        out = {
+            "observation": obs,
+            "success": (r_fill >= 0.5) & (r_end >= 0.5),
+            "fill_rate": fill_rate,
+            "end_pose_error": dist,
+            "phase": self.phase.clone(),
+            "edge_depth": depth,
+            "done": truncated.clone(),
+            "terminated": torch.zeros_like(truncated),
+            "truncated": truncated,
+        }
+        if reward:
+            r = sparse_reward(r_fill, r_end, self.t, self.horizon, self.window)
+            potential = fill_rate + r_end
+            if self.dense:
+                r = r + dense_shaping(potential, self.potential)
+            self.potential = potential
+            out["reward"] = r
+        return TensorDict(out, batch_size=self.batch_size, device=self.device)
+
+    # ------------------------------------------------------------------ rendering
+    def render(self, index: int = 0, height: int = 240, width: int = 400) -> np.ndarray:
+        """Side view of env ``index`` as an (H, W, 3) uint8 image (see :mod:`drlr.envs.bucket_render`)."""
+        from drlr.envs.bucket_render import render_side_view
+
+        i = int(index)
+        return render_side_view(
+            self.params,
+            q=self.q[i].detach().cpu().numpy(),
+            x_load=float(self.x_load[i, 0]),
+            toe=float(self.toe[i, 0]),
+            tan_beta=float(self.tan_b[i, 0]),
+            pile_height=PILE_HEIGHT,
+            fill=float(self.volume[i, 0] / self.params.capacity),
+            height=height,
+            width=width,
+        )
+
+
+def _check_kwargs(task_kwargs: dict[str, Any]) -> dict[str, Any]:
+    """Merge the task kwargs into the defaults; raise DrlrError on an unknown key or value."""
+    for key in task_kwargs:
+        if key not in DEFAULTS:
+            raise DrlrError(
+                f"bucket_loading: unknown option {key!r}; valid options are {sorted(DEFAULTS)}"
+            )
+    cfg = {**DEFAULTS, **task_kwargs}
+    for key, choices in _CHOICES.items():
+        if cfg[key] not in choices:
+            raise DrlrError(f"bucket_loading: {key}={cfg[key]!r} is not one of {list(choices)}")
+    if not 0 < int(cfg["reward_window"]) <= int(cfg["horizon"]):
+        raise DrlrError(
+            f"bucket_loading: need 0 < reward_window <= horizon, got {cfg['reward_window']} and {cfg['horizon']}"
+        )
+    if int(cfg["substeps"]) < 1 or float(cfg["obs_noise"]) < 0 or float(cfg["tau_sat"]) <= 0:
+        raise DrlrError("bucket_loading: need substeps >= 1, obs_noise >= 0 and tau_sat > 0")
+    return cfg
+
+
+def make_bucket_loading_env(
+    num_envs: int = 1, seed: int = 0, device: str | torch.device = "cpu", **task_kwargs: Any
+) -> BucketLoadingEnv:
+    """Build the bucket-loading env (``drlr.envs.factory`` calls this with the yaml's task keys)."""
+    if int(num_envs) < 1:
+        raise DrlrError(f"bucket_loading: num_envs must be >= 1, got {num_envs}")
+    return BucketLoadingEnv(num_envs=int(num_envs), seed=seed, device=device, **task_kwargs)
