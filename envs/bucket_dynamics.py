@@ -35,7 +35,6 @@ import math
 from dataclasses import dataclass
 
 import torch
-
 from drlr.envs.bucket_soil import GRAVITY
 
 

@@ -34,11 +34,6 @@ from typing import Any
 
 import numpy as np
 import torch
-from tensordict import TensorDict, TensorDictBase
-from torchrl.data import Bounded, Categorical, Composite, Unbounded
-from torchrl.envs import EnvBase
-
-from drlr import DrlrError
 from drlr.envs.bucket_dynamics import LoaderModel, LoaderParams
 from drlr.envs.bucket_soil import (
     GRAVITY,
@@ -48,6 +43,11 @@ from drlr.envs.bucket_soil import (
     n_gamma,
     resultant_direction,
 )
+from tensordict import TensorDict, TensorDictBase
+from torchrl.data import Bounded, Categorical, Composite, Unbounded
+from torchrl.envs import EnvBase
+
+from drlr import DrlrError
 
 CONTROL_DT = 0.1  # s, the paper's 10 Hz sensor and control rate
 TAU_SCALE = 700e3  # N m, scale of the observed load torque and of tau_d (the boom's torque limit)
