@@ -259,9 +259,7 @@ class OpenDrawerEnv(EnvBase):
         flags["success"] = terminated
         td = self._split(floats, torch.float32)  # one conversion per dtype, then views
         td.update(self._split({k: v[:, None] for k, v in flags.items()}, torch.bool))
-        td["episode_step"] = (
-            torch.as_tensor(self._steps).reshape(*self.batch_size, 1).to(self.device)
-        )
+        td["episode_step"] = torch.tensor(self._steps).reshape(*self.batch_size, 1).to(self.device)
         return TensorDict(td, batch_size=self.batch_size, device=self.device)
 
     def _split(self, arrays: dict[str, np.ndarray], dtype: torch.dtype) -> dict[str, torch.Tensor]:
