@@ -41,7 +41,8 @@ class AlgorithmStepper(OptimizationStepper):
         self._finite = torch.ones((), dtype=torch.bool)
 
     def _loss_batch(self, batch: TensorDictBase) -> TensorDictBase:
-        if self.demos_in_loss or self.algorithm.reads_demo_rows or "is_demo" not in batch.keys():
+        no_demo_rows = not self.sampler.demo_batch_size
+        if no_demo_rows or self.demos_in_loss or self.algorithm.reads_demo_rows:
             return batch
         return batch[~batch["is_demo"].reshape(-1)]
 

@@ -1,0 +1,47 @@
+"""Shared fixtures: small configs, tiny demo datasets and a CLI runner."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+os.environ.setdefault("WANDB_SILENT", "true")
+os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
+
+FAST = [
+    "algo.batch_size=32",
+    "algo.actor_net.hidden=[32,32]",
+    "algo.critic_net.hidden=[32,32]",
+    "progress=false",
+]
+
+
+def run_cli(*args: str, cwd: Path, timeout: float = 300) -> subprocess.CompletedProcess:
+    """Run ``drlr <args>`` in a fresh interpreter (as a user would)."""
+    env = {**os.environ, "WANDB_MODE": "offline", "PYTHONWARNINGS": "ignore"}
+    return subprocess.run(
+        [sys.executable, "-m", "drlr.cli", *args],
+        cwd=cwd,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+    )
+
+
+@pytest.fixture
+def pendulum_episodes():
+    """Three short Pendulum-v1 episodes (TED trajectories) from a seeded random policy."""
+    from drlr.envs import make_env
+
+    env = make_env({"name": "Pendulum-v1", "max_episode_steps": 20}, seed=3)
+    torch.manual_seed(0)
+    rollout = env.rollout(60, break_when_any_done=False)
+    env.close()
+    return [rollout[i * 20 : (i + 1) * 20] for i in range(3)]
