@@ -190,7 +190,7 @@ def grads(params):
 
 def test_gradient_isolation():
     loss = make("drlr", fixed_alpha=False)
-    actor_p = list(loss.actor_network_params.values(True, True))
+    actor_p = [p for p in loss.actor_network_params.values(True, True) if p.requires_grad]
     critic_p = list(loss.qvalue_network_params.values(True, True))
     others = list(loss.target_qvalue_network_params.values(True, True)) + list(
         loss.reference.parameters()
