@@ -91,9 +91,7 @@ class OpenDrawerEnv(EnvBase):
         render_height: int = 84,
         render_geoms: str = "visual",
     ) -> None:
-        _check_args(num_envs, reward, reset_noise, render_width, render_height)
-        if render_geoms not in _RENDER_GROUPS:
-            raise DrlrError(f"render_geoms must be 'visual' or 'collision', got {render_geoms!r}")
+        _check_args(num_envs, reward, reset_noise, render_width, render_height, render_geoms)
         batch = torch.Size([]) if num_envs == 1 else torch.Size([num_envs])
         super().__init__(device=device, batch_size=batch)
         self.num_envs, self.reward_type, self.reset_noise = int(num_envs), reward, reset_noise
@@ -302,7 +300,7 @@ def _default_camera() -> mujoco.MjvCamera:
     return cam
 
 
-def _check_args(num_envs, reward, reset_noise, width, height) -> None:
+def _check_args(num_envs, reward, reset_noise, width, height, geoms) -> None:
     if int(num_envs) < 1:
         raise DrlrError(f"num_envs must be >= 1, got {num_envs}")
     if reward not in ("dense", "sparse"):
@@ -311,6 +309,8 @@ def _check_args(num_envs, reward, reset_noise, width, height) -> None:
         raise DrlrError(f"open_drawer reset_noise must lie in [0, 1] (rad), got {reset_noise}")
     if int(width) < 1 or int(height) < 1:
         raise DrlrError(f"render size must be positive, got {width}x{height}")
+    if geoms not in _RENDER_GROUPS:
+        raise DrlrError(f"render_geoms must be 'visual' or 'collision', got {geoms!r}")
 
 
 def make_open_drawer_env(num_envs: int = 1, seed: int = 0, device: str = "cpu", **task_kwargs):
