@@ -29,21 +29,24 @@ EXIT_BAD_INPUT = 2
 
 
 def parse_pairs(
-    args: Sequence[str], allowed: dict[str, Any], command: str
+    args: Sequence[str],
+    allowed: dict[str, Any],
+    command: str,
+    passthrough: tuple[str, ...] = ("env.",),
 ) -> tuple[dict[str, Any], list[str]]:
-    """``key=value`` arguments -> (values for ``allowed`` keys, pass-through ``env.*`` overrides)."""
+    """``key=value`` arguments -> (values for ``allowed`` keys, pass-through Hydra overrides)."""
     values, env_overrides = dict(allowed), []
     for arg in args:
         key, sep, raw = arg.partition("=")
         if not sep:
             raise DrlrError(f"bad argument {arg!r}: use key=value")
-        if key.startswith("env."):
+        if key.startswith(passthrough):
             env_overrides.append(arg)
         elif key in allowed:
             values[key] = yaml.safe_load(raw) if raw else None
         else:
             raise DrlrError(
-                f"unknown key {key!r}; known keys: {', '.join(sorted(allowed))}, env.<key>"
+                f"unknown key {key!r}; known keys: {', '.join([*sorted(allowed), *(p + '<key>' for p in passthrough)])}"
             )
     return values, env_overrides
 
@@ -84,9 +87,7 @@ def cmd_eval(args: Sequence[str]) -> int:
         "eval",
     )
     if env_overrides:
-        raise DrlrError(
-            "env.* overrides are not accepted; the checkpoint's env config is used"
-        )
+        raise DrlrError("env.* overrides are not accepted; the checkpoint's env config is used")
     if not opts["checkpoint"]:
         raise DrlrError("checkpoint=<run dir or checkpoint dir> is required")
     metrics, video = evaluate_checkpoint(
@@ -167,11 +168,9 @@ def cmd_ref(args: Sequence[str]) -> int:
     from drlr.reference_cli import train_reference_command
 
     if not args or args[0] != "train":
-        raise DrlrError(
-            "use `drlr ref train env=<task> demos=<dataset> [ref=bc|td3bc out=<file>]`"
-        )
+        raise DrlrError("use `drlr ref train env=<task> demos=<dataset> [ref=bc|td3bc out=<file>]`")
     allowed = {"env": None, "demos": None, "ref": "bc", "out": None, "seed": 0}
-    opts, overrides = parse_pairs(args[1:], allowed, "ref train")
+    opts, overrides = parse_pairs(args[1:], allowed, "ref train", passthrough=("env.", "ref."))
     path, summary = train_reference_command(opts, overrides)
     print(f"drlr: reference policy written to {path} ({summary})")
     return 0

@@ -1,0 +1,41 @@
+"""``drlr ref train``: train a reference policy (BC or TD3+BC) from a demo dataset and save it."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from drlr import DrlrError
+from drlr.config import compose
+from drlr.data import fingerprint, load_demos
+from drlr.envs import make_env
+from drlr.reference import save_reference, train_reference
+from drlr.trainer import plain
+
+
+def train_reference_command(opts: dict[str, Any], overrides: list[str]) -> tuple[Path, str]:
+    """Train per ``opts`` (env, demos, ref, out, seed) and Hydra ``overrides`` (env.*, ref.*)."""
+    if not opts["env"] or not opts["demos"]:
+        raise DrlrError("env=<task> and demos=<dataset> are required")
+    cfg = compose([f"env={opts['env']}", f"ref={opts['ref']}", *overrides])
+    env_cfg, ref_cfg = plain(cfg.env), plain(cfg.ref)
+    env = make_env(env_cfg)
+    obs_dim, action_spec = env.observation_spec["observation"].shape[-1], env.action_spec_unbatched
+    env.close()
+    demos = load_demos(opts["demos"], (obs_dim,), tuple(action_spec.shape))
+    module = train_reference(ref_cfg, demos, obs_dim, action_spec, seed=int(opts["seed"]))
+    out = Path(opts["out"] or f"reference-{env_cfg['name']}-{ref_cfg['kind']}.pt")
+    save_reference(out, module, ref_cfg, fingerprint(demos), obs_dim, action_spec)
+    with torch.no_grad():
+        mse = (
+            (module(demos.select("observation").clone())["action"] - demos["action"])
+            .pow(2)
+            .sum(-1)
+            .mean()
+        )
+    return (
+        out,
+        f"{ref_cfg['kind']} on {demos.shape[0]} transitions, demo action MSE {float(mse):.4g}",
+    )
