@@ -11,7 +11,8 @@
   <compiler angle="radian" autolimits="true"/>
   <option timestep="0.0016666666666666668" integrator="implicitfast"/>
   <visual>
-    <quality shadowsize="0" offsamples="0"/>
+    <!-- no shadows, no multisampling, coarse capsules (the finger pads): cheap offscreen frames -->
+    <quality shadowsize="0" offsamples="0" numslices="8" numstacks="4"/>
     <global offwidth="84" offheight="84"/>
   </visual>
 
