@@ -77,6 +77,7 @@ def test_factory_with_the_shipped_config():
         "fixed_alpha": False,
     }
     e = make_env(cfg, seed=3)
+    check_env_specs(e)
     td = e.rollout(4)
     assert td["next", "observation"].dtype == torch.float32
     assert td["next", "step_count"].view(-1).tolist() == [1, 2, 3, 4]
