@@ -154,7 +154,7 @@ def test_observation_of_a_hand_set_state(env):
     np.testing.assert_allclose(obs[21:23], [0.2, 0.3], atol=1e-6)
     # hand grasp point from the URDF chain: link7 frame + (0, 0.04, 0.1654)
     link7 = BASE @ om.urdf_link7_pose(q - om.JOINT_OFFSET)
-    hand = link7[:3, :3] @ np.array(om.HAND_GRASP_LOCAL) + link7[:3, 3]
+    hand = link7[:3, :3] @ np.array([0.0, 0.04, 0.1654]) + link7[:3, 3]
     drawer = DRAWER_GRASP_CLOSED + np.array([0.2, 0.0, 0.0])
     np.testing.assert_allclose(obs[18:21], drawer - hand, atol=3e-3)
 
