@@ -89,6 +89,8 @@ def evaluate(
                 tensordict=td,
                 callback=callback,
             )
+            if record:  # the rollout stops before calling back on the final step
+                frames.append(render_frame(env))
             rollout = rollout.reshape(-1) if rollout.batch_dims > 1 else rollout
             per_episode.append(_episode_metrics(rollout, env, success_on_termination))
             rollouts.append(rollout)

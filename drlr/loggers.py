@@ -61,6 +61,18 @@ def wandb_mode(mode: str) -> str:
     return "online" if _has_wandb_key(host) and _reachable(host) else "offline"
 
 
+def flatten_config(cfg: Mapping[str, Any], prefix: str = "") -> dict[str, int | float | str | bool]:
+    """``{"algo": {"lr": 1}}`` -> ``{"algo.lr": 1}``; lists and None become strings."""
+    out: dict[str, int | float | str | bool] = {}
+    for key, value in cfg.items():
+        name = f"{prefix}{key}"
+        if isinstance(value, Mapping):
+            out.update(flatten_config(value, name + "."))
+        else:
+            out[name] = value if isinstance(value, int | float | str | bool) else str(value)
+    return out
+
+
 class MultiLogger(Logger):
     """Fans every call out to several TorchRL loggers."""
 
@@ -91,8 +103,10 @@ class MultiLogger(Logger):
             self.wandb.experiment.log({name: wandb.Video(str(path))}, step=step)
 
     def log_hparams(self, cfg: Mapping[str, Any]) -> None:
-        for logger in self.loggers.values():
-            logger.log_hparams(dict(cfg))
+        """The resolved config: nested for W&B, flattened to ``a.b`` scalars for the others."""
+        flat = flatten_config(cfg)
+        for name, logger in self.loggers.items():
+            logger.log_hparams(dict(cfg) if name == "wandb" else flat)
 
     def log_histogram(self, name: str, data: Sequence, **kwargs: Any) -> None:
         for logger in self.loggers.values():

@@ -1,0 +1,42 @@
+"""Evaluation episodes: metrics from the env's entries, success on termination, video files."""
+
+import imageio.v2 as imageio
+import pytest
+import torch
+from tensordict.nn import TensorDictModule
+from torch import nn
+
+from drlr.envs import make_env
+from drlr.evaluation import evaluate
+
+
+class PushAlongVelocity(nn.Module):
+    """A MountainCar controller that reaches the flag (energy pumping)."""
+
+    def forward(self, obs):
+        return torch.where(obs[..., 1:2] >= 0, 1.0, -1.0)
+
+
+def test_success_rate_and_episode_length_on_mountain_car():
+    env = make_env({"name": "MountainCarContinuous-v0", "max_episode_steps": 999}, seed=0)
+    pumping = TensorDictModule(PushAlongVelocity(), in_keys=["observation"], out_keys=["action"])
+    metrics, rollouts = evaluate(pumping, env, 2, success_on_termination=True)
+    assert metrics["success"] == 1.0 and metrics["episode_length"] < 300
+    assert metrics["return"] == pytest.approx(
+        sum(float(r["next", "reward"].sum()) for r in rollouts) / 2, rel=1e-5
+    )
+    idle = TensorDictModule(
+        lambda o: torch.zeros(*o.shape[:-1], 1), in_keys=["observation"], out_keys=["action"]
+    )
+    metrics, _ = evaluate(idle, env, 1, success_on_termination=True)
+    assert metrics["success"] == 0.0 and metrics["episode_length"] == 999
+
+
+def test_video_of_the_first_episode(tmp_path):
+    env = make_env({"name": "Pendulum-v1", "max_episode_steps": 15}, seed=0, render=True)
+    zero = TensorDictModule(
+        lambda o: torch.zeros(*o.shape[:-1], 1), in_keys=["observation"], out_keys=["action"]
+    )
+    evaluate(zero, env, 2, video_path=tmp_path / "v.mp4")
+    frames = imageio.mimread(tmp_path / "v.mp4")
+    assert len(frames) == 16 and frames[0].ndim == 3  # reset frame + 15 steps
