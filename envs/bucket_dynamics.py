@@ -33,8 +33,10 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import torch
+
 from drlr.envs.bucket_soil import GRAVITY
 
 
@@ -105,10 +107,17 @@ class LoaderParams:
         """Boom end stop: the level bucket's cutting edge at ground height."""
         return math.asin((-self.edge[1] - self.pivot_z) / self.boom_length)
 
-    @property
-    def rake0(self) -> float:
-        """Rake of the effective blade (edge to top of the back plate) of the level bucket, rad."""
-        return math.atan2(self.back_top[1] - self.edge[1], self.edge[0] - self.back_top[0])
+
+class Terms(NamedTuple):
+    """Dynamics terms at one state: mass matrix entries, ``C q'``, ``g``, friction and its slope."""
+
+    m11: float
+    m12: torch.Tensor
+    m22: float
+    coriolis: torch.Tensor
+    gravity: torch.Tensor
+    friction: torch.Tensor
+    dfriction: torch.Tensor
 
 
 def _pair(x: tuple[float, float], like: torch.Tensor) -> torch.Tensor:
@@ -128,6 +137,7 @@ class LoaderModel:
         # I1 + m1 lc1^2 with the slender-rod inertia I1 = m1 l1^2 / 12 about the centre of mass
         self.m11 = p.boom_mass * (p.boom_length**2 / 12.0 + p.boom_com**2)
         self.bx, self.bz = p.bucket_com
+        self.m11_total = self.m11 + p.bucket_mass * p.boom_length**2
         self.m22 = p.bucket_inertia + p.bucket_mass * (self.bx**2 + self.bz**2)
         self.g1_coef = GRAVITY * (p.boom_mass * p.boom_com + p.bucket_mass * p.boom_length)
         self.torque_max = _pair(p.torque_max, z)
@@ -138,36 +148,37 @@ class LoaderModel:
         self.q_hi = _pair((p.boom_max, p.bucket_range[1]), z)
 
     # ---------------------------------------------------------------- kinematics
-    def point(self, q: torch.Tensor, b: tuple[float, float]) -> tuple[torch.Tensor, ...]:
+    def point(
+        self, sc: tuple[torch.Tensor, torch.Tensor], b: tuple[float, float]
+    ) -> tuple[torch.Tensor, ...]:
         """Position of bucket point ``b`` relative to the boom pivot, and its Jacobian.
 
-        Returns ``(x, z, jx1, jz1, jx2, jz2)`` each ``[..., 1]``: ``j*i = d(x, z)/dq_i``.
+        ``sc = (sin q, cos q)``. Returns ``(x, z, jx1, jz1, jx2, jz2)``, each ``[..., 1]``, with
+        ``j*i = d(x, z) / d q_i``.
         """
         l1, (bx, bz) = self.p.boom_length, b
-        s, c = torch.sin(q), torch.cos(q)
+        s, c = sc
         s1, s2, c1, c2 = s[..., :1], s[..., 1:], c[..., :1], c[..., 1:]
         x = l1 * c1 + bx * c2 + bz * s2
         z = l1 * s1 - bx * s2 + bz * c2
         return x, z, -l1 * s1, l1 * c1, bz * c2 - bx * s2, -bx * c2 - bz * s2
 
     # ---------------------------------------------------------------- dynamics terms
-    def mass_matrix(self, q: torch.Tensor) -> tuple[float, torch.Tensor, float]:
-        """``(M11, M12, M22)`` of the boom and empty bucket (M11, M22 are constant)."""
-        s = q[..., :1] + q[..., 1:]
-        l1, m2 = self.p.boom_length, self.p.bucket_mass
-        m11 = self.m11 + m2 * l1**2
-        m12 = -m2 * l1 * (self.bx * torch.cos(s) + self.bz * torch.sin(s))
-        return m11, m12, self.m22
+    def terms(self, q: torch.Tensor, qd: torch.Tensor) -> Terms:
+        """All configuration- and velocity-dependent terms of the dynamics at ``(q, q')``.
 
-    def coriolis(self, q: torch.Tensor, qd: torch.Tensor) -> torch.Tensor:
-        """``C(q, q') q'`` = dM12/ds * [q2'^2, q1'^2] (M12 depends on s = q1 + q2 only)."""
+        ``M12 = -m2 l1 (bx cos s + bz sin s)`` depends on ``s = q1 + q2`` only, so
+        ``C(q, q') q' = dM12/ds [q2'^2, q1'^2]``; ``M11, M22`` are constant.
+        """
+        l1, m2 = self.p.boom_length, self.p.bucket_mass
         s = q[..., :1] + q[..., 1:]
-        dm12 = (
-            -self.p.bucket_mass
-            * self.p.boom_length
-            * (self.bz * torch.cos(s) - self.bx * torch.sin(s))
+        cs, ss = torch.cos(s), torch.sin(s)
+        m12 = -m2 * l1 * (self.bx * cs + self.bz * ss)
+        dm12 = -m2 * l1 * (self.bz * cs - self.bx * ss)
+        fric, dfric = self.friction(qd)
+        return Terms(
+            self.m11_total, m12, self.m22, dm12 * qd.flip(-1).square(), self.gravity(q), fric, dfric
         )
-        return dm12 * qd.flip(-1).square()
 
     def gravity(self, q: torch.Tensor) -> torch.Tensor:
         """``g(q) = dV/dq`` of the boom and the empty bucket, N m."""
@@ -183,14 +194,17 @@ class LoaderModel:
         dtau = self.coulomb * (1.0 - th.square()) / self.p.friction_eps + self.viscous
         return tau, dtau
 
-    def payload_torque(self, q: torch.Tensor, mass: torch.Tensor) -> torch.Tensor:
+    def payload_torque(
+        self, sc: tuple[torch.Tensor, torch.Tensor], mass: torch.Tensor
+    ) -> torch.Tensor:
         """External torque of the payload's weight ``J_c^T (0, -m g)`` (``mass`` is ``[..., 1]``)."""
-        _, _, _, jz1, _, jz2 = self.point(q, self.p.payload_centroid)
+        _, _, _, jz1, _, jz2 = self.point(sc, self.p.payload_centroid)
         return -GRAVITY * mass * torch.cat([jz1, jz2], -1)
 
     # ---------------------------------------------------------------- control laws
     def inverse_dynamics(
         self,
+        t: Terms,
         q: torch.Tensor,
         qd: torch.Tensor,
         q_ref: torch.Tensor,
@@ -202,10 +216,9 @@ class LoaderModel:
         ``tau = M (Kp (q_r - q) + Kd (q_r' - q')) + C q' + tau_f(q') + g(q) - tau_e_hat``.
         """
         acc = self.p.kp * (q_ref - q) + self.p.kd * (qd_ref - qd)
-        m11, m12, m22 = self.mass_matrix(q)
         a1, a2 = acc[..., :1], acc[..., 1:]
-        m_acc = torch.cat([m11 * a1 + m12 * a2, m12 * a1 + m22 * a2], -1)
-        tau = m_acc + self.coriolis(q, qd) + self.friction(qd)[0] + self.gravity(q) - tau_e_hat
+        m_acc = torch.cat([t.m11 * a1 + t.m12 * a2, t.m12 * a1 + t.m22 * a2], -1)
+        tau = m_acc + t.coriolis + t.friction + t.gravity - tau_e_hat
         return torch.maximum(torch.minimum(tau, self.torque_max), -self.torque_max)
 
     def admittance_accel(
@@ -247,7 +260,7 @@ class LoaderModel:
     # ---------------------------------------------------------------- integration
     def forward_velocity(
         self,
-        q: torch.Tensor,
+        t: Terms,
         qd: torch.Tensor,
         tau: torch.Tensor,
         tau_ext: torch.Tensor,
@@ -262,17 +275,15 @@ class LoaderModel:
         slopes, so they are solved with the 2x2 system
         ``(M + dt (D_f + damp a a^T)) q'_+ = M q' + dt (tau + tau_ext - C - g - tau_f + D_f q')``.
         """
-        m11, m12, m22 = self.mass_matrix(q)
-        tf, dtf = self.friction(qd)
-        rhs_f = tau + tau_ext - self.coriolis(q, qd) - self.gravity(q) - tf + dtf * qd
+        rhs_f = tau + tau_ext - t.coriolis - t.gravity - t.friction + t.dfriction * qd
         q1d, q2d = qd[..., :1], qd[..., 1:]
-        r1 = m11 * q1d + m12 * q2d + dt * rhs_f[..., :1]
-        r2 = m12 * q1d + m22 * q2d + dt * rhs_f[..., 1:]
+        r1 = t.m11 * q1d + t.m12 * q2d + dt * rhs_f[..., :1]
+        r2 = t.m12 * q1d + t.m22 * q2d + dt * rhs_f[..., 1:]
         a1, a2 = a[..., :1], a[..., 1:]
         k = dt * damp
-        b11 = m11 + dt * dtf[..., :1] + k * a1 * a1
-        b22 = m22 + dt * dtf[..., 1:] + k * a2 * a2
-        b12 = m12 + k * a1 * a2
+        b11 = t.m11 + dt * t.dfriction[..., :1] + k * a1 * a1
+        b22 = t.m22 + dt * t.dfriction[..., 1:] + k * a2 * a2
+        b12 = t.m12 + k * a1 * a2
         det = b11 * b22 - b12 * b12
         return torch.cat([b22 * r1 - b12 * r2, b11 * r2 - b12 * r1], -1) / det
 

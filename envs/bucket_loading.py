@@ -34,20 +34,20 @@ from typing import Any
 
 import numpy as np
 import torch
-from drlr.envs.bucket_dynamics import LoaderModel, LoaderParams
-from drlr.envs.bucket_soil import (
-    GRAVITY,
-    cut_depth,
-    fee_magnitude,
-    hold_fraction,
-    n_gamma,
-    resultant_direction,
-)
 from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
 from drlr import DrlrError
+from drlr.envs.bucket_dynamics import LoaderModel, LoaderParams
+from drlr.envs.bucket_plant import PlantState, StepInputs, plant_advance
+from drlr.envs.bucket_soil import (
+    GRAVITY,
+    cut_depth,
+    hold_fraction,
+    n_gamma,
+    resultant_direction,
+)
 
 CONTROL_DT = 0.1  # s, the paper's 10 Hz sensor and control rate
 TAU_SCALE = 700e3  # N m, scale of the observed load torque and of tau_d (the boom's torque limit)
@@ -74,7 +74,7 @@ DEFAULTS: dict[str, Any] = {
     "horizon": 150,
     "reward_window": 50,
     "obs_noise": 1e-4,
-    "substeps": 5,
+    "substeps": 2,
     "tau_sat": 180e3,
 }
 _CHOICES = {
@@ -223,7 +223,7 @@ class BucketLoadingEnv(EnvBase):
         slope_idx = torch.randint(len(SLOPES_DEG), (n, 1), generator=self.rng, device=self.device)
         beta = torch.tensor(SLOPES_DEG, device=self.device).deg2rad()[slope_idx]
         q = torch.cat([p.boom_min + self._uniform(0.0, 0.04), self._uniform(-0.05, 0.05)], -1)
-        edge_x = p.pivot_x + self.model.point(q, p.edge)[0]
+        edge_x = p.pivot_x + self.model.point((torch.sin(q), torch.cos(q)), p.edge)[0]
         return {
             "density": density,
             "phi": torch.where(stone, phi_t, phi_s),
@@ -261,87 +261,69 @@ class BucketLoadingEnv(EnvBase):
         d0 = (self.q - self.q_end).norm(dim=-1, keepdim=True)
         self.d_max = torch.where(mask, d0, self.d_max)
         self.potential = torch.where(mask, 0.0, self.potential)
+        self._update_edge()
         return self._output(reward=None)
 
     # ------------------------------------------------------------------ step
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
         a = tensordict.get("action").clamp(-1.0, 1.0)
-        q_cmd = self.act_lo + self.act_span * (a[:, :2] + 1.0) * 0.5
-        tau_d = a[:, 2:] * TAU_SCALE
         self.phase = self.phase | (a[:, 1:2] <= PHASE_THRESHOLD)
-        p1 = (~self.phase).float()
-        edge_x0 = self._edge_world(self.q)[0]
-        soil = self._soil_step_constants()
+        edge_x0 = self.edge_x
+        inputs = self._step_inputs(a)
+        state = PlantState(
+            self.q, self.qd, self.q_ref, self.tau_hat, self.qf, self.qfd, self.x_load, self.soil_fx
+        )
         dt = CONTROL_DT / self.substeps
-        for _ in range(self.substeps):
-            self._substep(q_cmd, tau_d, p1, soil, dt)
+        state = plant_advance(
+            self.model, state, inputs, dt, self.substeps, PILE_HEIGHT, self.two_sided
+        )
+        self.q, self.qd, self.q_ref, self.tau_hat, self.qf, self.qfd, self.x_load, self.soil_fx = (
+            state
+        )
         self._update_fill(edge_x0)
         self.t = self.t + 1
         return self._output(reward=True)
 
-    def _soil_step_constants(self) -> dict[str, torch.Tensor]:
-        """FEE factor and resultant direction for this control step (they vary slowly with pitch)."""
+    def _step_inputs(self, a: torch.Tensor) -> StepInputs:
+        """Action mapping and the soil constants of this control step (they vary slowly with pitch)."""
+        p1 = (~self.phase).float()
         pitch = -self.q[:, 1:]
-        alpha = (0.5 * math.pi - pitch).clamp(0.3, math.pi - 0.15)
+        alpha = (0.5 * math.pi - pitch).clamp(0.3, math.pi - 0.15)  # rake of the bucket's mouth
         alpha = torch.minimum(alpha, math.pi - 0.15 - self.delta - self.phi)
         ex, ez = resultant_direction(pitch, self.delta)
-        return {"ngamma": n_gamma(alpha, self.phi, self.delta), "ex": ex, "ez": ez}
-
-    def _edge_world(self, q: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        x, z = self.model.point(q, self.params.edge)[:2]
-        return self.x_load + self.params.pivot_x + x, self.params.pivot_z + z
-
-    def _substep(
-        self, q_cmd: torch.Tensor, tau_d: torch.Tensor, p1: torch.Tensor, soil: dict, dt: float
-    ) -> None:
-        """One physics substep: soil force, observer, admittance, controller, integration."""
-        p, m = self.params, self.model
-        ex, ez = soil["ex"], soil["ez"]
-        x, z, jx1, jz1, jx2, jz2 = m.point(self.q, p.edge)
-        x = self.x_load + p.pivot_x + x
-        z = p.pivot_z + z
-        _, depth, _ = cut_depth(x, z, self.toe, self.tan_b, self.cos_b, PILE_HEIGHT)
-        force = fee_magnitude(depth, self.density, p.bucket_width, soil["ngamma"])
-        a_vec = torch.cat([jx1 * ex + jz1 * ez, jx2 * ex + jz2 * ez], -1)  # J^T e
-        v_cmd = p1 * self.v0  # the drive pushes at the commanded speed, stalled or not
-        qd1, qd2 = self.qd[:, :1], self.qd[:, 1:]
-        v_into = -((jx1 * qd1 + jx2 * qd2 + v_cmd) * ex + (jz1 * qd1 + jz2 * qd2) * ez)
-        sat = (v_into >= p.v_gate).float()
-        damp = force / p.v_gate * (v_into > 0).float() * (1.0 - sat)
-        f_now = force * sat + damp * v_into.clamp_min(0.0)
-        payload = m.payload_torque(self.q, self.density * self.volume)
-        tau_e = f_now * a_vec + payload
-        self.tau_hat = self.tau_hat + (p.observer_gain * dt) * (tau_e - self.tau_hat)
-        self._admittance(tau_d, p1, dt)
-        self.soil_fx = f_now * ex
-        target = torch.maximum(
-            torch.minimum(q_cmd + torch.cat([self.qf, torch.zeros_like(self.qf)], -1), m.q_hi),
-            m.q_lo,
+        k_force = (
+            (self.params.bucket_width * GRAVITY)
+            * self.density
+            * n_gamma(alpha, self.phi, self.delta)
         )
-        step = torch.maximum(torch.minimum(target - self.q_ref, m.rate_max * dt), -m.rate_max * dt)
-        self.q_ref = self.q_ref + step
-        tau = m.inverse_dynamics(self.q, self.qd, self.q_ref, step / dt, self.tau_hat)
-        tau_ext = (force * sat - damp * v_cmd * ex) * a_vec + payload
-        qd_new = m.forward_velocity(self.q, self.qd, tau, tau_ext, damp, a_vec, dt)
-        self.q, self.qd = m.clamp_joints(self.q + dt * qd_new, qd_new)
-        resist = (-self.soil_fx).clamp_min(0.0)
-        droop = ((p.traction_max - resist) / (p.traction_droop * p.traction_max)).clamp(0.0, 1.0)
-        self.x_load = self.x_load + dt * v_cmd * droop
-
-    def _admittance(self, tau_d: torch.Tensor, p1: torch.Tensor, dt: float) -> None:
-        """Integrate the boom-reference correction (P1 only; held in P2&P3)."""
-        acc, active = self.model.admittance_accel(
-            -self.tau_hat[:, :1], tau_d, self.qf, self.qfd, self.two_sided
+        return StepInputs(
+            q_cmd=self.act_lo + self.act_span * (a[:, :2] + 1.0) * 0.5,
+            tau_d=a[:, 2:] * TAU_SCALE,
+            p1=p1,
+            v_cmd=p1 * self.v0,
+            ex=ex,
+            ez=ez,
+            k_force=k_force,
+            m_payload=self.density * self.volume,
+            toe=self.toe,
+            tan_b=self.tan_b,
+            cos_b=self.cos_b,
         )
-        self.qfd = (self.qfd + dt * acc) * active.float() * p1
-        self.qf = self.qf + dt * self.qfd
+
+    def _update_edge(self) -> None:
+        """World x of the cutting edge and its vertical depth in the pile (kept for fill and output)."""
+        x, z = self.model.point((torch.sin(self.q), torch.cos(self.q)), self.params.edge)[:2]
+        self.edge_x = self.x_load + self.params.pivot_x + x
+        z = self.params.pivot_z + z
+        self.edge_depth = cut_depth(self.edge_x, z, self.toe, self.tan_b, self.cos_b, PILE_HEIGHT)[
+            0
+        ]
 
     def _update_fill(self, edge_x0: torch.Tensor) -> None:
         """Swept-area fill, capped at capacity; spill to the pitch's hold fraction out of the pile."""
         p = self.params
-        x, z = self._edge_world(self.q)
-        d_vert, _, _ = cut_depth(x, z, self.toe, self.tan_b, self.cos_b, PILE_HEIGHT)
-        dx = x - edge_x0
+        self._update_edge()
+        d_vert, dx = self.edge_depth, self.edge_x - edge_x0
         gain = p.bucket_width * d_vert.clamp_min(0.0) * dx.clamp_min(0.0)
         volume = (self.volume + gain).clamp_max(p.capacity)
         hold = p.capacity * hold_fraction(-self.q[:, 1:], FLAT_HOLD, RACK_PITCH)
@@ -362,15 +344,13 @@ class BucketLoadingEnv(EnvBase):
             )
         truncated = self.t >= self.horizon
         fill_rate = self.volume / p.capacity
-        x, z = self._edge_world(self.q)
-        depth = cut_depth(x, z, self.toe, self.tan_b, self.cos_b, PILE_HEIGHT)[0]
         out = {
             "observation": obs,
             "success": (r_fill >= 0.5) & (r_end >= 0.5),
             "fill_rate": fill_rate,
             "end_pose_error": dist,
             "phase": self.phase.clone(),
-            "edge_depth": depth,
+            "edge_depth": self.edge_depth,
             "done": truncated.clone(),
             "terminated": torch.zeros_like(truncated),
             "truncated": truncated,

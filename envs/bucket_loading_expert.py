@@ -19,11 +19,11 @@ to its actions (then clipped to [-1, 1]) from its own generator.
 from __future__ import annotations
 
 import torch
-from drlr.envs.bucket_dynamics import LoaderParams
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 
 from drlr import DrlrError
+from drlr.envs.bucket_dynamics import LoaderParams
 
 
 class BucketLoadingExpert(TensorDictModuleBase):

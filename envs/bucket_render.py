@@ -9,6 +9,7 @@ with half-plane tests over the pixel grid; one frame costs about a millisecond.
 from __future__ import annotations
 
 import numpy as np
+
 from drlr.envs.bucket_dynamics import LoaderParams
 
 SKY = (205, 225, 240)
