@@ -22,6 +22,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 import mujoco  # noqa: E402
 import torch  # noqa: E402
+
 from drlr.envs.open_drawer import SUBSTEPS, OpenDrawerEnv  # noqa: E402
 
 

@@ -28,13 +28,13 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 import torch
-from drlr.envs import open_drawer_model as om
-from drlr.envs.open_drawer_reward import TERM_KEYS, RewardScales, reward_terms, total_reward
 from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
 from drlr import DrlrError
+from drlr.envs import open_drawer_model as om
+from drlr.envs.open_drawer_reward import TERM_KEYS, RewardScales, reward_terms, total_reward
 
 CONTROL_DT = 1.0 / 60.0
 SUBSTEPS = 10

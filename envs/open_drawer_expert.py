@@ -32,12 +32,12 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 import torch
-from drlr.envs import open_drawer_model as om
-from drlr.envs.open_drawer import ACT_DIM, ACTION_SCALE, CONTROL_DT, SPEED_SCALES
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 
 from drlr import DrlrError
+from drlr.envs import open_drawer_model as om
+from drlr.envs.open_drawer import ACT_DIM, ACTION_SCALE, CONTROL_DT, SPEED_SCALES
 
 QUALITIES = ("expert", "noisy", "mixed50")
 # Handle bar centre minus the drawer grasp point (cabinet.xml: bar at (0.305, 0, 0), grasp

@@ -11,12 +11,12 @@ import numpy as np
 import pytest
 import torch
 import yaml
-from drlr.envs import make_env
-from drlr.envs import open_drawer_model as om
-from drlr.envs.open_drawer import OpenDrawerEnv, make_open_drawer_env
 from torchrl.envs.utils import check_env_specs
 
 from drlr import DrlrError
+from drlr.envs import make_env
+from drlr.envs import open_drawer_model as om
+from drlr.envs.open_drawer import OpenDrawerEnv, make_open_drawer_env
 
 CONFIG = os.path.join(os.path.dirname(__file__), "..", "configs", "env", "open_drawer.yaml")
 BASE = np.array([[-1.0, 0, 0, 1.0], [0, -1.0, 0, 0], [0, 0, 1.0, 0], [0, 0, 0, 1.0]])

@@ -6,10 +6,10 @@ import pickle
 import numpy as np
 import pytest
 import torch
-from drlr.envs.open_drawer import OpenDrawerEnv
-from drlr.envs.open_drawer_expert import OpenDrawerExpert, evaluate_expert
 
 from drlr import DrlrError
+from drlr.envs.open_drawer import OpenDrawerEnv
+from drlr.envs.open_drawer_expert import OpenDrawerExpert, evaluate_expert
 
 
 def test_evaluate_expert_opens_the_drawer():
