@@ -3,7 +3,7 @@
 Draws, in a fixed world window that follows the loader: sky, ground, the pile (trapezoid), the
 loader body and wheels, the boom (thick segment), the bucket (polygon) and the material in it
 (a band along the bucket floor whose height grows with the fill rate). Convex polygons are filled
-with half-plane tests over the pixel grid; one frame costs about a millisecond.
+with half-plane tests over their bounding boxes; a 400x240 frame costs about 4 ms here.
 """
 
 from __future__ import annotations
@@ -26,15 +26,25 @@ VIEW_W = 10.0  # m of world shown horizontally
 def _fill_convex(
     img: np.ndarray, px: np.ndarray, pz: np.ndarray, poly: np.ndarray, color: tuple
 ) -> None:
-    """Paint the convex polygon ``poly`` ([K, 2] world points, any winding) into ``img``."""
+    """Paint the convex polygon ``poly`` ([K, 2] world points, any winding) into ``img``.
+
+    ``px`` is the pixel centres' world x per column ([W]), ``pz`` their world z per row ([H]); only
+    the polygon's bounding box is tested.
+    """
+    cols = np.nonzero((px >= poly[:, 0].min()) & (px <= poly[:, 0].max()))[0]
+    rows = np.nonzero((pz >= poly[:, 1].min()) & (pz <= poly[:, 1].max()))[0]
+    if cols.size == 0 or rows.size == 0:
+        return
+    x, z = np.meshgrid(px[cols], pz[rows])
     centre = poly.mean(0)
-    inside = np.ones(px.shape, dtype=bool)
+    inside = np.ones(x.shape, dtype=bool)
     for k in range(len(poly)):
         a, b = poly[k], poly[(k + 1) % len(poly)]
         nx, nz = -(b[1] - a[1]), b[0] - a[0]
         sign = np.sign(nx * (centre[0] - a[0]) + nz * (centre[1] - a[1])) or 1.0
-        inside &= sign * (nx * (px - a[0]) + nz * (pz - a[1])) >= 0
-    img[inside] = color
+        inside &= sign * (nx * (x - a[0]) + nz * (z - a[1])) >= 0
+    view = img[rows[0] : rows[-1] + 1, cols[0] : cols[-1] + 1]
+    view[inside] = color
 
 
 def _segment(a: np.ndarray, b: np.ndarray, half_width: float) -> np.ndarray:
@@ -65,8 +75,8 @@ def render_side_view(
     """Return the (height, width, 3) uint8 side view of one env state."""
     scale = width / VIEW_W
     x0, z0 = x_load - 2.5, -0.6
-    cols, rows = np.meshgrid(np.arange(width), np.arange(height))
-    px, pz = x0 + (cols + 0.5) / scale, z0 + (height - rows - 0.5) / scale
+    px = x0 + (np.arange(width) + 0.5) / scale  # world x of each column
+    pz = z0 + (height - np.arange(height) - 0.5) / scale  # world z of each row (top row highest)
     img = np.empty((height, width, 3), dtype=np.uint8)
     img[:] = SKY
     img[pz < 0] = GROUND
@@ -85,24 +95,14 @@ def render_side_view(
         ),
         PILE,
     )
-    _fill_convex(
-        img,
-        px,
-        pz,
-        np.array(
-            [[x_load - 3.0, 0.6], [x_load + 0.8, 0.6], [x_load + 0.8, 2.4], [x_load - 3.0, 2.4]]
-        ),
-        BODY,
-    )
+    body = [[x_load - 3.0, 0.6], [x_load + 0.8, 0.6], [x_load + 0.8, 2.4], [x_load - 3.0, 2.4]]
+    _fill_convex(img, px, pz, np.array(body), BODY)
+    front = [[x_load + 0.8, 0.7], [x_load + 1.9, 1.4], [x_load + 1.9, 2.3], [x_load + 0.8, 2.4]]
+    _fill_convex(img, px, pz, np.array(front), BODY)  # front frame carrying the boom pivot
+    angles = np.linspace(0, 2 * np.pi, 12, endpoint=False)
     for wx in (x_load - 2.0, x_load + 0.2):
-        angles = np.linspace(0, 2 * np.pi, 12, endpoint=False)
-        _fill_convex(
-            img,
-            px,
-            pz,
-            np.stack([wx + 0.75 * np.cos(angles), 0.75 + 0.75 * np.sin(angles)], 1),
-            WHEEL,
-        )
+        wheel = np.stack([wx + 0.75 * np.cos(angles), 0.75 + 0.75 * np.sin(angles)], 1)
+        _fill_convex(img, px, pz, wheel, WHEEL)
     pivot = np.array([p.pivot_x + x_load, p.pivot_z])
     pin = _to_world(p, q, x_load, (0.0, 0.0))
     _fill_convex(img, px, pz, _segment(pivot, pin, 0.15), BOOM)
