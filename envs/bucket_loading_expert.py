@@ -100,3 +100,27 @@ def evaluate_expert(
         "mean_return": float(roll["next", "reward"].sum(1).mean()),
         "episodes": episodes,
     }
+
+
+def main(argv: list[str] | None = None) -> None:
+    """``python -m drlr.envs.bucket_loading_expert [episodes=200] [seed=0] [noise=0.0]``.
+
+    Prints the expert's success rate, mean fill, end-pose error and return for ``sand`` and
+    ``stone``.
+    """
+    import sys
+
+    args = dict(a.split("=", 1) for a in (sys.argv[1:] if argv is None else argv))
+    episodes, seed = int(args.get("episodes", 200)), int(args.get("seed", 0))
+    noise = float(args.get("noise", 0.0))
+    for setting in ("sand", "stone"):
+        out = evaluate_expert(setting, episodes=episodes, seed=seed, noise=noise)
+        print(
+            f"{setting:5s} episodes={episodes} seed={seed} noise={noise}: "
+            f"success={out['success_rate']:.3f} fill={out['mean_fill']:.4f} "
+            f"end_pose_error={out['mean_end_pose_error']:.4f} rad return={out['mean_return']:.2f}"
+        )
+
+
+if __name__ == "__main__":
+    main()
