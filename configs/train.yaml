@@ -15,6 +15,7 @@ run_dir: null               # where logs and checkpoints go; null = runs/<env>-<
 resume: null                # a run dir to continue (same run id, same step counter)
 log_interval: 1000          # frames between two logs of the same training metric
 progress: true              # tqdm progress bar (frames, frames/s, last evaluation return)
+threads: 1                  # torch intra-op threads of the learner (1: fastest for small MLPs on a busy CPU)
 
 demos:
   path: null                # Minari dataset folder or .npz; null = the task's shipped demos, if any

@@ -120,6 +120,7 @@ class TrainingRun:
     def __init__(self, cfg: DictConfig, resume: str | Path | None = None) -> None:
         self.cfg = cfg
         self.resume_state = load_state(latest_checkpoint(resume)) if resume else None
+        torch.set_num_threads(int(cfg.get("threads", 1)))
         seed_everything(int(cfg.seed))
         self.eval_env = make_env(
             plain(cfg.env), seed=int(cfg.seed) + 10_000, render=bool(cfg.eval.video)
