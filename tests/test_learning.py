@@ -1,0 +1,68 @@
+"""Learning test: on MountainCarContinuous-v0 (sparse +100 at the flag) with 5 scripted-expert demos,
+DRLR reaches the flag within a small seeded budget where plain SAC without demos does not.
+
+Both runs use the trainer's public API (``drlr.config.compose`` + ``drlr.trainer.train``), the same
+seed, the same env-frame budget and the same network sizes; success is the evaluation success rate
+(reaching the flag terminates the episode). DRLR evaluates with the hybrid policy (the selector,
+deterministic), SAC with its mean action. The long version is ``benchmarks/learning_mountain_car.py``.
+"""
+
+import pytest
+from omegaconf import OmegaConf
+
+from drlr.config import compose
+from drlr.demos import record_demos
+from drlr.trainer import train
+
+BUDGET = [
+    "env=mountain_car",
+    "total_frames=1600",
+    "init_random_frames=1000",
+    "collector.frames_per_batch=200",
+    "algo.utd=0.1",
+    "algo.batch_size=64",
+    "algo.actor_net.hidden=[32,32]",
+    "algo.critic_net.hidden=[32,32]",
+    "eval.interval=100000",
+    "eval.episodes=2",
+    "checkpoint.interval=100000",
+    "logger=csv",
+    "progress=false",
+    "seed=0",
+]
+
+
+@pytest.fixture(scope="module")
+def mountain_car_demos(tmp_path_factory):
+    out = tmp_path_factory.mktemp("mc") / "demos"
+    env_cfg = OmegaConf.to_container(compose(["env=mountain_car"]).env, resolve=True)
+    path, episodes = record_demos(env_cfg, 5, out, seed=0)
+    assert all(bool(ep["next", "terminated"][-1]) for ep in episodes)  # the expert reaches the flag
+    return path
+
+
+def run(algo, tmp_path, *extra):
+    result = train(compose([*BUDGET, f"algo={algo}", f"run_dir={tmp_path / algo}", *extra]))
+    return result["eval"]
+
+
+def test_drlr_reaches_the_flag_where_sac_does_not(mountain_car_demos, tmp_path):
+    drlr = run(
+        "drlr",
+        tmp_path,
+        f"demos.path={mountain_car_demos}",
+        "demos.prefill_replay=128",
+        "algo.demo_batch_size=64",
+        "algo.compare_batch_size=32",
+        "algo.eval_policy=hybrid",
+        "ref.steps=500",
+        "ref.lr=3e-3",
+        "ref.net.hidden=[32,32]",
+    )
+    sac = run("sac", tmp_path)
+    print(
+        f"MountainCar, 1600 frames, seed 0: DRLR eval success {drlr['eval/success']:.2f} "
+        f"return {drlr['eval/return']:.1f}; SAC eval success {sac['eval/success']:.2f} return {sac['eval/return']:.1f}"
+    )
+    assert drlr["eval/success"] == 1.0 and drlr["eval/return"] > 80
+    assert sac["eval/success"] == 0.0 and sac["eval/return"] < 10
