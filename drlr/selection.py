@@ -164,6 +164,27 @@ def critic_values(
     return torch.vmap(one, (None, 0), randomness="different")(td, params).squeeze(-1)
 
 
+class InferenceMode(TensorDictModuleBase):
+    """Runs ``module`` in eval mode (no dropout) for acting; its training mode is restored after.
+
+    IBRL's actor uses dropout in its losses and its target (bootstrap) but acts without it; the
+    same module object is shared with the loss, so it cannot simply be switched to eval mode.
+    """
+
+    def __init__(self, module: TensorDictModuleBase) -> None:
+        super().__init__()
+        self.module = module
+        self.in_keys, self.out_keys = list(module.in_keys), list(module.out_keys)
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        was_training = self.module.training
+        self.module.eval()
+        try:
+            return self.module(tensordict)
+        finally:
+            self.module.train(was_training)
+
+
 class ActionSelector(TensorDictModuleBase):
     """Acting policy of DRLR / IBRL: the RL policy, the reference policy and the target critic.
 

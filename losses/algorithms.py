@@ -20,6 +20,14 @@ from collections.abc import Mapping
 from typing import Any
 
 import torch
+from tensordict.nn import TensorDictModuleBase, TensorDictSequential
+from torch import nn
+from torchrl.data import Bounded
+from torchrl.modules import AdditiveGaussianModule, ValueOperator
+from torchrl.objectives import ValueEstimators
+
+from drlr import DrlrError
+from drlr.diagnostics import DemoGaussian
 from drlr.losses.drlr import DRLRLoss
 from drlr.losses.factory import (
     Algorithm,
@@ -31,16 +39,15 @@ from drlr.losses.factory import (
     sac_optimizers,
 )
 from drlr.losses.ibrl import IBRLLoss
-from tensordict.nn import TensorDictModuleBase, TensorDictSequential
-from torch import nn
-from torchrl.data import Bounded
-from torchrl.modules import AdditiveGaussianModule, ValueOperator
-from torchrl.objectives import ValueEstimators
-
-from drlr import DrlrError
-from drlr.diagnostics import DemoGaussian
 from drlr.nets import NetConfig, make_critic, make_deterministic_actor, make_sac_actor, mlp
-from drlr.selection import DEMO_RULES, EVAL_MODES, METRICS, ActionSelector, check_rule
+from drlr.selection import (
+    DEMO_RULES,
+    EVAL_MODES,
+    METRICS,
+    ActionSelector,
+    InferenceMode,
+    check_rule,
+)
 
 
 def _selection(algo_cfg: Mapping[str, Any], ctx: BuildContext) -> dict[str, Any]:
@@ -193,8 +200,9 @@ def _td3_family(
     noise = AdditiveGaussianModule(
         spec=action_spec, sigma_init=std, sigma_end=std, annealing_num_steps=1
     )
+    acting = InferenceMode(actor) if net_config(algo_cfg.get("actor_net")).dropout else actor
     exploration, evaluation = _policies(
-        algo_cfg, loss, TensorDictSequential(actor, noise), actor, ctx, sel
+        algo_cfg, loss, TensorDictSequential(acting, noise), acting, ctx, sel
     )
     critic_params = list(loss.qvalue_network_params.flatten_keys().values())
     actor_params = list(loss.actor_network_params.flatten_keys().values())

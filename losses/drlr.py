@@ -5,7 +5,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import torch
-from drlr.losses.bootstrap import BootstrapSelectionMixin
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 from tensordict.utils import NestedKey
@@ -14,6 +13,7 @@ from torchrl.objectives import SACLoss
 from torchrl.objectives.sac import compute_rsample_log_prob
 
 from drlr import DrlrError
+from drlr.losses.bootstrap import BootstrapSelectionMixin
 
 ACTOR_Q_REDUCTIONS = ("min", "mean")
 

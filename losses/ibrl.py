@@ -5,7 +5,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import torch
-from drlr.losses.bootstrap import BootstrapSelectionMixin
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 from tensordict.utils import NestedKey
@@ -14,6 +13,7 @@ from torchrl.objectives import TD3Loss
 from torchrl.objectives.utils import distance_loss
 
 from drlr import DrlrError
+from drlr.losses.bootstrap import BootstrapSelectionMixin
 
 ACTOR_Q_REDUCTIONS = ("first", "min", "mean")
 

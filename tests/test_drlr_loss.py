@@ -2,7 +2,6 @@
 
 import pytest
 import torch
-from drlr.losses import DRLRLoss
 from tensordict import TensorDict
 from tensordict.nn import TensorDictModule
 from torch import nn
@@ -12,6 +11,7 @@ from torchrl.modules import ValueOperator
 from torchrl.objectives.sac import compute_rsample_log_prob
 
 from drlr import DrlrError
+from drlr.losses import DRLRLoss
 from drlr.nets import NetConfig, make_sac_actor
 
 GAMMA, ALPHA, MU = 0.9, 0.5, 0.25

@@ -3,13 +3,13 @@
 import pytest
 import torch
 import yaml
-from drlr.losses import BuildContext, IBRLLoss, make_algorithm
 from tensordict import TensorDict
 from tensordict.nn import TensorDictModule
 from torch import nn
 from torchrl.data import Bounded
 from torchrl.modules import ValueOperator
 
+from drlr.losses import BuildContext, IBRLLoss, make_algorithm
 from drlr.nets import NetConfig, make_deterministic_actor
 
 GAMMA, MU = 0.9, 0.25
@@ -175,3 +175,24 @@ def test_builders_run_an_update(name):
     acting = algo.exploration_policy(TensorDict({"observation": torch.randn(3, 2)}, [3]))
     assert acting["action"].shape == (3, 1)
     assert ("ref_selected" in acting.keys()) == (cfg["rule"] != "none")
+
+
+def test_actor_dropout_trains_but_does_not_act():
+    from importlib.resources import files
+
+    from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+    cfg = yaml.safe_load((files("drlr.configs") / "algo" / "ibrl.yaml").read_text())
+    cfg["actor_net"] = {"hidden": [32], "dropout": 0.5}
+    cfg["num_qvalue_nets"] = 2  # twins: no random pair, so acting is deterministic
+    cfg["critic_net"]["hidden"] = [16]
+    ref = make_deterministic_actor(2, SPEC, NetConfig(hidden=(8,))).requires_grad_(False)
+    algo = make_algorithm(cfg, 2, SPEC, BuildContext(demo_states=torch.randn(20, 2), reference=ref))
+    obs = TensorDict({"observation": torch.randn(16, 2)}, [16])
+    with set_exploration_type(ExplorationType.DETERMINISTIC):
+        acts = [algo.eval_policy(obs.clone())["action"] for _ in range(2)]
+        explore = [algo.exploration_policy(obs.clone())["action"] for _ in range(2)]
+    assert torch.equal(*acts) and torch.equal(*explore)  # no dropout while acting
+    assert algo.loss.actor_network.training  # ... but the loss's actor keeps it
+    td = batch()
+    assert not torch.equal(algo.loss.actor_loss(td)[0], algo.loss.actor_loss(td)[0])

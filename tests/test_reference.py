@@ -21,7 +21,9 @@ def linear_expert_demos(n=256, seed=0):
     w = torch.tensor([[0.5, -0.3, 0.2], [0.1, 0.4, -0.6]])
     a = (s @ w.T).clamp(-1, 1)
     done = torch.zeros(n, dtype=torch.bool)
-    return transitions(s, a, -((a - s @ w.T) ** 2).sum(-1), s + 0.1 * a.sum(-1, keepdim=True), done, done)
+    return transitions(
+        s, a, -((a - s @ w.T) ** 2).sum(-1), s + 0.1 * a.sum(-1, keepdim=True), done, done
+    )
 
 
 def mse(module, demos):

@@ -4,8 +4,6 @@ import pickle
 
 import pytest
 import torch
-from drlr.envs import EnvFactory
-from drlr.losses import DRLRLoss
 from tensordict import TensorDict
 from tensordict.nn import TensorDictModule
 from torch import nn
@@ -16,6 +14,8 @@ from torchrl.modules import ValueOperator
 
 from drlr import DrlrError
 from drlr.diagnostics import DemoGaussian
+from drlr.envs import EnvFactory
+from drlr.losses import DRLRLoss
 from drlr.nets import NetConfig, make_sac_actor
 from drlr.selection import (
     ActionSelector,
