@@ -55,7 +55,19 @@ class BucketLoadingExpert(TensorDictModuleBase):
             float(depth_gain),
             float(lift_after),
         )
-        self.generator = torch.Generator().manual_seed(int(seed))
+        self.seed = int(seed)
+        self._generator: torch.Generator | None = None  # built on first use, in the acting process
+
+    @property
+    def generator(self) -> torch.Generator:
+        """The noise generator, seeded with ``seed`` (a copy sent to a worker restarts from it)."""
+        if self._generator is None:
+            self._generator = torch.Generator().manual_seed(self.seed)
+        return self._generator
+
+    def __getstate__(self) -> dict:
+        # torch.Generator state does not travel through shared-memory pickling of spawned workers
+        return {**self.__dict__, "_generator": None}
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         obs = tensordict.get("observation")

@@ -51,3 +51,20 @@ def test_expert_is_batched_picklable_and_reproducible():
 def test_expert_rejects_negative_noise():
     with pytest.raises(DrlrError, match="noise"):
         BucketLoadingExpert(None, noise=-0.1)
+
+
+def test_expert_runs_in_a_spawned_collector_worker():
+    from torchrl.collectors import MultiSyncCollector
+
+    from drlr.envs.factory import EnvFactory
+
+    factory = EnvFactory({"name": "bucket_loading", "setting": "sand"}, num_envs=4, seed=0)
+    expert = BucketLoadingExpert(None, noise=0.05, seed=1)
+    collector = MultiSyncCollector([factory], expert, frames_per_batch=600, total_frames=600)
+    try:
+        batch = next(iter(collector))
+    finally:
+        collector.shutdown()
+    last = batch["next"][..., -1]  # [workers, envs] at the final step
+    assert batch.shape[-1] == 150 and last["success"].all()
+    assert last["fill_rate"].mean() >= 0.85
