@@ -16,8 +16,8 @@ pile (:mod:`drlr.envs.bucket_soil`) and the Appendix's joint dynamics and contro
 - phases (eq. phase): P1 while ``q_d2 > -0.5`` (admittance control, the loader advances at its
   randomised constant speed); once ``q_d2 <= -0.5`` the env latches P2&P3 (inverse-dynamics
   position control, the loader stops).
-- reward: the paper's sparse reward (see :func:`sparse_reward`) or a dense potential-shaped
-  variant (:func:`dense_shaping`). Episodes last ``horizon`` steps at 10 Hz and end truncated.
+- reward: the paper's sparse reward or a dense potential-shaped variant
+  (:mod:`drlr.envs.bucket_reward`). Episodes last ``horizon`` steps at 10 Hz and end truncated.
 
 Extra output entries (all ``[N, 1]``): ``success`` (bool), ``fill_rate`` (true bucket volume over
 capacity), ``end_pose_error`` (joint-space distance to the end pose, rad), ``phase`` (bool, True
@@ -41,13 +41,14 @@ from torchrl.envs import EnvBase
 from drlr import DrlrError
 from drlr.envs.bucket_dynamics import LoaderModel, LoaderParams
 from drlr.envs.bucket_plant import PlantState, StepInputs, plant_advance
-from drlr.envs.bucket_soil import (
-    GRAVITY,
-    cut_depth,
-    hold_fraction,
-    n_gamma,
-    resultant_direction,
+from drlr.envs.bucket_reward import (
+    DENSE_SCALE,
+    dense_shaping,
+    end_reward,
+    fill_reward_from_torque,
+    sparse_reward,
 )
+from drlr.envs.bucket_soil import GRAVITY, cut_depth, hold_fraction, n_gamma, resultant_direction
 
 CONTROL_DT = 0.1  # s, the paper's 10 Hz sensor and control rate
 TAU_SCALE = 700e3  # N m, scale of the observed load torque and of tau_d (the boom's torque limit)
@@ -55,7 +56,6 @@ PHASE_THRESHOLD = -0.5  # eq. phase: P1 while q_d2 > -0.5
 PILE_HEIGHT = 3.0  # m, flat top of the pile (taller than the hinge pin at dig height)
 FLAT_HOLD = 0.6  # fraction of the heaped load a level bucket keeps out of the pile
 RACK_PITCH = 0.7  # rad of rack-back at which the bucket holds its full heaped load
-DENSE_SCALE = 10.0  # weight of the potential difference in the dense reward
 
 # Domain randomisation (paper, Table domran) and the materials' internal friction angle (Das,
 # "Principles of Geotechnical Engineering", typical phi: dense sand 32-38 deg, gravel 36-42 deg).
@@ -77,59 +77,20 @@ DEFAULTS: dict[str, Any] = {
     "substeps": 2,
     "tau_sat": 180e3,
 }
+__all__ = [
+    "BucketLoadingEnv",
+    "make_bucket_loading_env",
+    "DENSE_SCALE",
+    "dense_shaping",
+    "end_reward",
+    "fill_reward_from_torque",
+    "sparse_reward",
+]
 _CHOICES = {
     "reward": ("sparse", "dense"),
     "admittance": ("one_sided", "two_sided"),
     "setting": SETTINGS,
 }
-
-
-def sparse_reward(
-    r_fill: torch.Tensor, r_end: torch.Tensor, t: torch.Tensor, horizon: int, window: int
-) -> torch.Tensor:
-    """The paper's sparse reward (section "DRLR implementation").
-
-    ``r_t = R_f + R_e`` on each of the final ``window`` steps (``t > horizon - window``, ``t`` the
-    number of steps taken), replaced by ``-10`` at the final step when the episode fails
-    (``R_f < 0.5`` or ``R_e < 0.5``: below half their maximum of 1), ``0`` otherwise. Holding a full
-    bucket at the end pose earns up to ``2 * window`` (100, the scale of the paper's returns).
-    """
-    r = torch.where(t > horizon - window, r_fill + r_end, torch.zeros_like(r_fill))
-    fail = (r_fill < 0.5) | (r_end < 0.5)
-    return torch.where((t >= horizon) & fail, torch.full_like(r, -10.0), r)
-
-
-def dense_shaping(potential: torch.Tensor, potential_prev: torch.Tensor) -> torch.Tensor:
-    """Potential-based shaping (Ng et al. 1999) added to the sparse reward by ``reward: dense``.
-
-    ``Phi = fill_rate + R_e``; shaping ``DENSE_SCALE * (Phi_t - Phi_{t-1})`` keeps the optimal
-    policy of the sparse task.
-    """
-    return DENSE_SCALE * (potential - potential_prev)
-
-
-def fill_reward_from_torque(
-    tau_load: torch.Tensor,
-    density: torch.Tensor,
-    q1: torch.Tensor,
-    boom_length: float,
-    capacity: float,
-) -> torch.Tensor:
-    """``R_f = V / V_max`` with ``V = tau_e / (rho g l1 cos q1)``, clipped to [0, 1].
-
-    The paper's ``V = tau_e / (rho g l1)`` holds for a horizontal boom; with absolute joint angles
-    the payload's lever about the boom pivot is exactly ``l1 cos q1``.
-    """
-    v = tau_load / (density * GRAVITY * boom_length * torch.cos(q1))
-    return (v / capacity).clamp(0.0, 1.0)
-
-
-def end_reward(
-    q: torch.Tensor, q_end: torch.Tensor, d_max: torch.Tensor
-) -> tuple[torch.Tensor, torch.Tensor]:
-    """``R_e = 1 - d / d_max`` with ``d`` the joint-space distance to the end pose; returns (R_e, d)."""
-    d = (q - q_end).norm(dim=-1, keepdim=True)
-    return 1.0 - d / d_max, d
 
 
 class BucketLoadingEnv(EnvBase):

@@ -10,13 +10,8 @@ import yaml
 from torchrl.envs.utils import check_env_specs, step_mdp
 
 from drlr import DrlrError
-from drlr.envs.bucket_loading import (
-    DENSE_SCALE,
-    BucketLoadingEnv,
-    fill_reward_from_torque,
-    make_bucket_loading_env,
-    sparse_reward,
-)
+from drlr.envs.bucket_loading import BucketLoadingEnv, make_bucket_loading_env
+from drlr.envs.bucket_reward import DENSE_SCALE, fill_reward_from_torque, sparse_reward
 from drlr.envs.factory import make_env
 
 CONFIG = Path(__file__).resolve().parents[1] / "configs" / "env" / "bucket_loading.yaml"
