@@ -257,3 +257,11 @@ def test_bad_configuration_is_one_clear_error():
     loss = make("drlr")
     with pytest.raises(DrlrError, match="needs demo rows"):
         loss(batch().exclude("is_demo"))
+
+
+def test_docstring_example_runs():
+    import doctest
+
+    import drlr.losses.drlr as module
+
+    assert doctest.testmod(module, raise_on_error=True).attempted > 5

@@ -196,3 +196,11 @@ def test_actor_dropout_trains_but_does_not_act():
     assert algo.loss.actor_network.training  # ... but the loss's actor keeps it
     td = batch()
     assert not torch.equal(algo.loss.actor_loss(td)[0], algo.loss.actor_loss(td)[0])
+
+
+def test_docstring_example_runs():
+    import doctest
+
+    import drlr.losses.ibrl as module
+
+    assert doctest.testmod(module, raise_on_error=True).attempted > 5
