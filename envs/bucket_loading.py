@@ -86,6 +86,9 @@ __all__ = [
     "fill_reward_from_torque",
     "sparse_reward",
 ]
+# Per-episode randomised quantities, and the state zeroed at reset (all [N, 1] but the first 2).
+_EPISODE_KEYS = ("density", "phi", "delta", "v0", "toe", "tan_b", "cos_b")
+_ZERO_AT_RESET = ("qd", "tau_hat", "qf", "qfd", "x_load", "volume", "soil_fx", "potential")
 _CHOICES = {
     "reward": ("sparse", "dense"),
     "admittance": ("one_sided", "two_sided"),
@@ -141,24 +144,15 @@ class BucketLoadingEnv(EnvBase):
 
     def _init_state(self) -> None:
         n, dev, p = self.batch_size[0], self.device, self.params
-        z1 = lambda: torch.zeros(n, 1, device=dev)  # noqa: E731
-        z2 = lambda: torch.zeros(n, 2, device=dev)  # noqa: E731
-        self.q, self.qd, self.q_ref, self.tau_hat, self.q_init = z2(), z2(), z2(), z2(), z2()
-        self.qf, self.qfd, self.x_load, self.volume, self.soil_fx = z1(), z1(), z1(), z1(), z1()
-        self.density, self.phi, self.delta, self.v0, self.toe = z1(), z1(), z1(), z1(), z1()
-        self.tan_b, self.sin_b, self.cos_b, self.d_max, self.potential = (
-            z1(),
-            z1(),
-            z1(),
-            z1(),
-            z1(),
-        )
+        for name in ("q", "qd", "q_ref", "tau_hat", "q_init"):
+            setattr(self, name, torch.zeros(n, 2, device=dev))
+        for name in (*_EPISODE_KEYS, *_ZERO_AT_RESET[2:], "d_max"):
+            setattr(self, name, torch.zeros(n, 1, device=dev))
         self.t = torch.zeros(n, 1, dtype=torch.long, device=dev)
         self.phase = torch.zeros(n, 1, dtype=torch.bool, device=dev)
         self.act_lo = torch.tensor([p.boom_min, p.bucket_range[0]], device=dev)
-        self.act_span = torch.tensor(
-            [p.boom_max - p.boom_min, p.bucket_range[1] - p.bucket_range[0]], device=dev
-        )
+        span = [p.boom_max - p.boom_min, p.bucket_range[1] - p.bucket_range[0]]
+        self.act_span = torch.tensor(span, device=dev)
         self.q_end = torch.tensor([p.boom_max, p.bucket_range[0]], device=dev)  # action (+1, -1)
 
     def _set_seed(self, seed: int | None) -> None:
@@ -192,7 +186,6 @@ class BucketLoadingEnv(EnvBase):
             "v0": self._uniform(*SPEED_RANGE),
             "toe": edge_x + self._uniform(*GAP_RANGE),
             "tan_b": torch.tan(beta),
-            "sin_b": torch.sin(beta),
             "cos_b": torch.cos(beta),
             "q": q,
         }
@@ -203,25 +196,15 @@ class BucketLoadingEnv(EnvBase):
             mask = torch.ones(*self.batch_size, 1, dtype=torch.bool, device=self.device)
         mask = mask.reshape(*self.batch_size, 1)
         new = self._sample_episode()
-        for name in ("density", "phi", "delta", "v0", "toe", "tan_b", "sin_b", "cos_b"):
+        for name in (*_EPISODE_KEYS, "q"):
             setattr(self, name, torch.where(mask, new[name], getattr(self, name)))
-        zero2 = torch.zeros_like(self.q)
-        self.q = torch.where(mask, new["q"], self.q)
-        self.q_init, self.q_ref = (
-            torch.where(mask, new["q"], self.q_init),
-            torch.where(mask, new["q"], self.q_ref),
-        )
-        self.qd, self.tau_hat = (
-            torch.where(mask, zero2, self.qd),
-            torch.where(mask, zero2, self.tau_hat),
-        )
-        for name in ("qf", "qfd", "x_load", "volume", "soil_fx"):
+        self.q_init = torch.where(mask, self.q, self.q_init)
+        self.q_ref = torch.where(mask, self.q, self.q_ref)
+        for name in _ZERO_AT_RESET:
             setattr(self, name, torch.where(mask, 0.0, getattr(self, name)))
         self.t = torch.where(mask, 0, self.t)
         self.phase = self.phase & ~mask
-        d0 = (self.q - self.q_end).norm(dim=-1, keepdim=True)
-        self.d_max = torch.where(mask, d0, self.d_max)
-        self.potential = torch.where(mask, 0.0, self.potential)
+        self.d_max = torch.where(mask, (self.q - self.q_end).norm(dim=-1, keepdim=True), self.d_max)
         self._update_edge()
         return self._output(reward=None)
 
