@@ -221,8 +221,12 @@ class BucketLoadingEnv(EnvBase):
         state = plant_advance(
             self.model, state, inputs, dt, self.substeps, PILE_HEIGHT, self.two_sided
         )
-        self.q, self.qd, self.q_ref, self.tau_hat, self.qf, self.qfd, self.x_load, self.soil_fx = (
-            state
+        self.q, self.qd, self.q_ref, self.tau_hat = state.q, state.qd, state.q_ref, state.tau_hat
+        self.qf, self.qfd, self.x_load, self.soil_fx = (
+            state.qf,
+            state.qfd,
+            state.x_load,
+            state.soil_fx,
         )
         self._update_fill(edge_x0)
         self.t = self.t + 1
@@ -259,9 +263,8 @@ class BucketLoadingEnv(EnvBase):
         x, z = self.model.point((torch.sin(self.q), torch.cos(self.q)), self.params.edge)[:2]
         self.edge_x = self.x_load + self.params.pivot_x + x
         z = self.params.pivot_z + z
-        self.edge_depth = cut_depth(self.edge_x, z, self.toe, self.tan_b, self.cos_b, PILE_HEIGHT)[
-            0
-        ]
+        depth = cut_depth(self.edge_x, z, self.toe, self.tan_b, self.cos_b, PILE_HEIGHT)
+        self.edge_depth = depth[0]
 
     def _update_fill(self, edge_x0: torch.Tensor) -> None:
         """Swept-area fill, capped at capacity; spill to the pitch's hold fraction out of the pile."""
