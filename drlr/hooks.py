@@ -58,8 +58,14 @@ class ReplayHook(TrainerHookBase):
         trainer.register_module(name, self)
 
 
-def collection_metrics(batch: TensorDictBase, replay_size: int) -> dict[str, Any]:
-    """Metrics of a collected batch (episodes that ended in it, acting diagnostics)."""
+def collection_metrics(
+    batch: TensorDictBase, replay_size: int, success_on_termination: bool = False
+) -> dict[str, Any]:
+    """Metrics of a collected batch (episodes that ended in it, acting diagnostics).
+
+    Success comes from the env's ``success`` entry, else (``success_on_termination``) from
+    ``terminated`` at the episode end.
+    """
     flat = batch.reshape(-1)
     out: dict[str, Any] = {"replay/size": replay_size}
     done = flat["next", "done"].reshape(-1)
@@ -68,6 +74,8 @@ def collection_metrics(batch: TensorDictBase, replay_size: int) -> dict[str, Any
         out["train/episode_length"] = flat["next", "step_count"].reshape(-1)[done].float().mean()
         if ("next", "success") in flat.keys(True):
             out["train/success"] = flat["next", "success"].reshape(-1)[done].float().mean()
+        elif success_on_termination:
+            out["train/success"] = flat["next", "terminated"].reshape(-1)[done].float().mean()
     for key, name in ACTING_KEYS.items():
         if key in flat.keys():
             out[name] = flat[key].float().mean()
@@ -77,12 +85,16 @@ def collection_metrics(batch: TensorDictBase, replay_size: int) -> dict[str, Any
 class CollectionLogHook(TrainerHookBase):
     """Logs :func:`collection_metrics` and the overall frames per second."""
 
-    def __init__(self, replay: TensorDictPrioritizedReplayBuffer) -> None:
-        self.replay = replay
+    def __init__(
+        self, replay: TensorDictPrioritizedReplayBuffer, success_on_termination: bool = False
+    ) -> None:
+        self.replay, self.success_on_termination = replay, success_on_termination
         self._t0, self._frames0 = time.perf_counter(), None
+        self.episodes = self.successes = 0
 
     def __call__(self, batch: TensorDictBase) -> dict[str, Any]:
-        out = collection_metrics(batch, len(self.replay))
+        out = collection_metrics(batch, len(self.replay), self.success_on_termination)
+        self._count_episodes(batch)
         trainer = self._trainer
         if self._frames0 is None:
             self._frames0 = trainer.collected_frames - batch.numel()
@@ -90,11 +102,21 @@ class CollectionLogHook(TrainerHookBase):
         out["train/fps"] = (trainer.collected_frames - self._frames0) / max(elapsed, 1e-9)
         return out
 
+    def _count_episodes(self, batch: TensorDictBase) -> None:
+        """Running totals of finished training episodes and successful ones."""
+        flat = batch.reshape(-1)
+        done = flat["next", "done"].reshape(-1)
+        self.episodes += int(done.sum())
+        if ("next", "success") in flat.keys(True):
+            self.successes += int(flat["next", "success"].reshape(-1)[done].sum())
+        elif self.success_on_termination:
+            self.successes += int(flat["next", "terminated"].reshape(-1)[done].sum())
+
     def state_dict(self) -> dict:
-        return {}
+        return {"episodes": self.episodes, "successes": self.successes}
 
     def load_state_dict(self, state_dict: dict) -> None:
-        return None
+        self.episodes, self.successes = state_dict["episodes"], state_dict["successes"]
 
     def register(self, trainer: Trainer, name: str = "collection_log") -> None:
         self._trainer = trainer

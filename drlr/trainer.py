@@ -227,7 +227,10 @@ class TrainingRun:
         )
         self.trainer.collected_frames = done
         ReplayHook(self.replay, self.sampler).register(self.trainer)
-        CollectionLogHook(self.replay).register(self.trainer)
+        self.collection_log = CollectionLogHook(
+            self.replay, bool(cfg.env.get("success_on_termination", False))
+        )
+        self.collection_log.register(self.trainer)
         RoundEndHook(self.stepper, self.collector).register(self.trainer)
         self.eval_hook = EvalCheckpointHook(
             self.run_evaluation,
@@ -301,6 +304,7 @@ class TrainingRun:
             "wandb_id": self.logger.run_id(),
             "config": plain(self.cfg),
             "demo_fingerprint": None if self.demos is None else fingerprint(self.demos),
+            "collection": self.collection_log.state_dict(),
         }
 
     def save(self, frames: int) -> Path:
@@ -324,6 +328,9 @@ class TrainingRun:
         self.algorithm.exploration_policy.load_state_dict(state["policy"])
         self.stepper.load_state_dict(state["stepper"])
         self.trainer._optim_count = state["optim_count"]
+        self.collection_log.load_state_dict(
+            state.get("collection", {"episodes": 0, "successes": 0})
+        )
         self.replay.loads(latest_checkpoint(self.run_dir) / "replay")
         set_rng_state(state["rng"])
 
@@ -342,6 +349,8 @@ class TrainingRun:
             "frames": self.trainer.collected_frames,
             "eval": self.last_eval,
             "checkpoint": str(getattr(self, "last_checkpoint", "")),
+            "train_episodes": self.collection_log.episodes,
+            "train_successes": self.collection_log.successes,
         }
 
 
