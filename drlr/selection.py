@@ -128,20 +128,15 @@ def whiten(states: torch.Tensor, whitener: torch.Tensor | None) -> torch.Tensor:
 
 
 def nearest_demo_states(
-    states: torch.Tensor,
-    demo_states: torch.Tensor,
-    k: int,
-    whitener: torch.Tensor | None = None,
-    whitened_demo: torch.Tensor | None = None,
+    states: torch.Tensor, demo_states: torch.Tensor, k: int, whitener: torch.Tensor | None = None
 ) -> torch.Tensor:
     """The ``k`` demo states nearest to each state: ``[B, obs] -> [B, k, obs]``.
 
     Euclidean without ``whitener``; Mahalanobis under the demo Gaussian with it (see
-    :class:`drlr.diagnostics.DemoGaussian`). ``whitened_demo`` caches ``whiten(demo_states)``.
+    :class:`drlr.diagnostics.DemoGaussian`).
     """
     k = min(k, demo_states.shape[0])
-    ref = whiten(demo_states, whitener) if whitened_demo is None else whitened_demo
-    dist = torch.cdist(whiten(states, whitener), ref)  # [B, N]
+    dist = torch.cdist(whiten(states, whitener), whiten(demo_states, whitener))  # [B, N]
     idx = dist.topk(k, dim=-1, largest=False).indices  # [B, k]
     return demo_states[idx]
 
@@ -245,9 +240,6 @@ class ActionSelector(TensorDictModuleBase):
         demo = demo_states if demo_states is not None else torch.zeros(0, 0)
         self.register_buffer("demo_states", demo.detach().clone())
         self.register_buffer("whitener", None if whitener is None else whitener.detach().clone())
-        self.register_buffer(
-            "whitened_demo", whiten(self.demo_states, self.whitener) if demo.numel() else None
-        )
         self.in_keys = list(
             dict.fromkeys([*rl_policy.in_keys, *reference.in_keys, observation_key])
         )
@@ -274,9 +266,7 @@ class ActionSelector(TensorDictModuleBase):
             demo = self.demo_states[idx]
             return self._q(demo, self._mu(demo), heads)
         if self.rule == "drlr_nearest":
-            near = nearest_demo_states(
-                obs, self.demo_states, self.k, self.whitener, self.whitened_demo
-            )
+            near = nearest_demo_states(obs, self.demo_states, self.k, self.whitener)
             return self._q(near, self._mu(near), heads)
         if self.rule in ("ibrl", "ibrl_soft"):
             return self._q(obs, a_ref, heads)

@@ -29,7 +29,6 @@ from drlr.selection import (
     nearest_demo_states,
     random_heads,
     select_reference,
-    whiten,
 )
 
 
@@ -65,8 +64,6 @@ class BootstrapSelectionMixin:
         demo = None if demo_states is None else demo_states.detach().clone()
         self.register_buffer("demo_states", demo, persistent=False)
         self.register_buffer("whitener", whitener, persistent=False)
-        wd = None if demo is None else whiten(demo, whitener)
-        self.register_buffer("whitened_demo", wd, persistent=False)
         self._last_bootstrap: dict[str, torch.Tensor] = {}
 
     # -- demo rows ---------------------------------------------------------------------------------
@@ -106,9 +103,7 @@ class BootstrapSelectionMixin:
         if self.rule in ("ibrl", "ibrl_soft"):
             return q_mu, None
         if self.rule == "drlr_nearest":
-            near = nearest_demo_states(
-                next_obs, self.demo_states, self.k, self.whitener, self.whitened_demo
-            )
+            near = nearest_demo_states(next_obs, self.demo_states, self.k, self.whitener)
             return self._target_q(near, self._mu(near), heads), None
         if self.rule in DEMO_RULES and self.demo_states is not None and self.compare_batch_size > 0:
             idx = torch.randint(

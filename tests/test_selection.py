@@ -274,3 +274,14 @@ def test_weights_reach_the_workers():
     finally:
         collector.shutdown()
     assert fractions[0] > 0.95 and fractions[1] < 0.05 and fractions[2] > 0.95, fractions
+
+
+def test_selector_state_dict_round_trip():
+    a, b = selector("drlr_nearest", k=2), selector("drlr_nearest", k=2)
+    with torch.no_grad():
+        a.critic_params["module", "bias"].add_(1.0)
+        a.demo_states.add_(0.5)
+    b.load_state_dict(a.state_dict())
+    obs = TensorDict({"observation": torch.randn(5, 2)}, [5])
+    out_a, out_b = a(obs.clone()), b(obs.clone())
+    assert torch.equal(out_a["q_ref"], out_b["q_ref"]) and torch.equal(out_a["q_rl"], out_b["q_rl"])
