@@ -46,14 +46,9 @@ TRANSITION_KEYS: tuple[Any, ...] = (
     ("next", "terminated"),
     ("next", "truncated"),
 )
-_FINGERPRINT_KEYS = (
-    "observation",
-    "action",
-    ("next", "observation"),
-    ("next", "reward"),
-    ("next", "terminated"),
-    ("next", "truncated"),
-)
+# What an episode on disk holds (a transition without the is_demo tag).
+EPISODE_KEYS: tuple[Any, ...] = tuple(k for k in TRANSITION_KEYS if k != "is_demo")
+_FINGERPRINT_KEYS = tuple(k for k in EPISODE_KEYS if k != ("next", "done"))
 
 
 def fingerprint(demos: TensorDictBase) -> str:

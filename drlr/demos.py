@@ -17,7 +17,7 @@ from tensordict.nn import TensorDictModuleBase
 from torchrl.collectors import Collector
 
 from drlr import DrlrError
-from drlr.data import write_minari
+from drlr.data import EPISODE_KEYS, write_minari
 from drlr.envs import PROJECT_EXPERTS, EnvFactory, make_env, resolve
 
 
@@ -107,15 +107,6 @@ def record_demos(
         "expert_kwargs": expert_kwargs,
         "seed": seed,
     }
-    keep = (
-        "observation",
-        "action",
-        ("next", "observation"),
-        ("next", "reward"),
-        ("next", "terminated"),
-        ("next", "truncated"),
-        ("next", "done"),
-    )
-    episodes = [ep.select(*keep) for ep in episodes]
+    episodes = [ep.select(*EPISODE_KEYS) for ep in episodes]
     path = write_minari(out, episodes, f"drlr/{env_cfg['name']}/{quality}-v0", low, high, metadata)
     return path, episodes
