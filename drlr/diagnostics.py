@@ -34,7 +34,7 @@ from tensordict import TensorDictBase
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from drlr import DrlrError
-from drlr.selection import critic_values, masked_mean
+from drlr.selection import critic_values, masked_mean, online_weight
 
 
 class DemoGaussian:
@@ -67,8 +67,7 @@ class DemoGaussian:
 
 
 def _online(batch: TensorDictBase) -> torch.Tensor | None:
-    is_demo = batch.get("is_demo", None)
-    return None if is_demo is None else (~is_demo.reshape(batch.shape)).float()
+    return online_weight(batch)
 
 
 @torch.no_grad()

@@ -46,6 +46,25 @@ def check_rule(rule: str) -> str:
     return rule
 
 
+def online_weight(
+    tensordict: TensorDictBase, is_demo_key="is_demo", index_key="index"
+) -> torch.Tensor | None:
+    """1.0 on online rows, 0.0 on demo rows of a mixed batch (``[B]``); None without ``is_demo``.
+
+    A demo row is a row drawn from the demo storage: ``is_demo`` True and, when the batch carries
+    replay indices, ``index < 0``. Demo transitions copied into the online replay (the authors'
+    prefill) have a replay index and count as online rows: the critics train on them.
+    """
+    is_demo = tensordict.get(is_demo_key, None)
+    if is_demo is None:
+        return None
+    demo = is_demo.reshape(tensordict.shape)
+    index = tensordict.get(index_key, None)
+    if index is not None:
+        demo = demo & (index.reshape(tensordict.shape) < 0)
+    return (~demo).float()
+
+
 def masked_mean(x: torch.Tensor, weight: torch.Tensor | None = None) -> torch.Tensor:
     """Mean of ``x`` ([M]) weighted by ``weight`` ([M], 0/1 masks included); no host sync."""
     if weight is None:

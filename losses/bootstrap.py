@@ -6,7 +6,7 @@
   not in its ``state_dict``);
 - the selection rule of :mod:`drlr.selection` applied at s_{t+1} (eq. target_est / target_est_sac):
   given the RL candidate a_rl(s_{t+1}) and mu(s_{t+1}), it returns Q'(s_{t+1}, a*(s_{t+1}));
-- the demo rows of a mixed batch (``is_demo``): they serve the ``drlr`` comparison
+- the demo rows of a mixed batch (``is_demo`` True and ``index`` < 0): they serve the ``drlr`` comparison
   (mean Q'(s', mu(s')) over the demo rows' next states) and are excluded from the loss terms by a
   zero weight unless ``demos_in_loss`` (RLPD); weights keep the update free of host syncs;
 - detached diagnostics of the last bootstrap (``bootstrap_*`` entries of the loss output).
@@ -27,6 +27,7 @@ from drlr.selection import (
     masked_mean,
     min_over_heads,
     nearest_demo_states,
+    online_weight,
     random_heads,
     select_reference,
 )
@@ -68,11 +69,8 @@ class BootstrapSelectionMixin:
 
     # -- demo rows ---------------------------------------------------------------------------------
     def _online_weight(self, tensordict: TensorDictBase) -> torch.Tensor | None:
-        """1 on online rows, 0 on demo rows (``[B]`` float), None if the batch has no ``is_demo``."""
-        is_demo = tensordict.get(self.tensor_keys.is_demo, None)
-        if is_demo is None:
-            return None
-        return (~is_demo.reshape(tensordict.shape)).float()
+        """1 on online rows, 0 on demo rows (``[B]``; see :func:`drlr.selection.online_weight`)."""
+        return online_weight(tensordict, self.tensor_keys.is_demo, self.tensor_keys.index)
 
     def _maybe_get_priority_weight(self, tensordict: TensorDictBase) -> torch.Tensor | None:
         """Priority weights times the online mask: demo rows do not train unless ``demos_in_loss``."""

@@ -66,11 +66,14 @@ class IBRLLoss(BootstrapSelectionMixin, TD3Loss):
         """TD3Loss's keys plus the demo flag and the observation.
 
         Attributes:
-            is_demo (NestedKey): ``[B, 1]`` bool, True on the demo rows of a mixed batch.
+            is_demo (NestedKey): ``[B, 1]`` bool, True on demo transitions.
+            index (NestedKey): replay index ``[B]``; rows with ``is_demo`` and ``index < 0`` are the
+                demo rows of a mixed batch (prefilled demo transitions in replay count as online).
             observation (NestedKey): the state entry read by the reference policy and the critic.
         """
 
         is_demo: NestedKey = "is_demo"
+        index: NestedKey = "index"
         observation: NestedKey = "observation"
 
     default_keys = _AcceptedKeys

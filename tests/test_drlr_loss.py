@@ -265,3 +265,21 @@ def test_docstring_example_runs():
     import drlr.losses.drlr as module
 
     assert doctest.testmod(module, raise_on_error=True).attempted > 5
+
+
+def test_prefilled_demo_transitions_in_replay_train_like_online_rows():
+    loss = make("drlr")
+    td = batch()
+    td["index"] = torch.tensor([0, 1, 2, 3, -1, -1])
+    td["is_demo"][0] = True  # a demo transition copied into replay: it has a replay index
+    changed = td.clone()
+    changed["next", "reward"][0] += 100.0
+    outs = []
+    for b in (td, changed):
+        torch.manual_seed(5)
+        outs.append(loss(b))
+    assert not torch.equal(outs[0]["loss_qvalue"], outs[1]["loss_qvalue"])
+    changed = td.clone()
+    changed["next", "reward"][4:] += 100.0  # rows of the demo storage (index -1) still do not train
+    torch.manual_seed(5)
+    assert torch.equal(loss(changed)["loss_qvalue"], outs[0]["loss_qvalue"])
