@@ -13,11 +13,11 @@ Every metric drlr logs, one line each (the README glossary is built from this li
 - ``bootstrap_q_rl``: mean Q'(s_{t+1}, pi(s_{t+1})) of the RL candidate over the online rows.
 - ``target_value_mean``: mean critic target y over the online rows (eq. target_est_sac).
 - ``alpha``: SAC entropy temperature (fixed or learned).
-- ``entropy``: mean -log pi(a|s) of the actor's samples on the batch.
+- ``entropy``: mean of -log pi(a~ given s) over the actor's samples on the batch.
 - ``loss_qvalue``: critic loss, the soft Bellman residual summed over the critics (eq. crtic_update).
 - ``loss_actor``: actor loss, alpha log pi - Q (SAC, eq. actor_update) or -Q (TD3).
 - ``loss_alpha``: temperature loss, -log alpha (log pi + target entropy) (SAC only).
-- ``bc_loss_rl``: mean ||pi(s) - a||^2 of the deterministic RL policy on replay (online) rows; a
+- ``bc_loss_rl``: mean squared error sum_d (pi(s)_d - a_d)^2 of the deterministic RL policy on replay rows; a
   diagnostic, not a loss term.
 - ``demo_mahalanobis``: mean Mahalanobis distance of the sampled online states to the Gaussian of the
   demo states (ridge-regularised covariance).

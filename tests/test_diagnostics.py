@@ -160,3 +160,11 @@ def test_every_logged_metric_is_in_the_glossary():
     logged = set(out.keys()) | {"ref_selected", "q_ref", "q_rl", "bootstrap_q_ref", "q_return_bias"}
     logged |= {"bc_loss_rl", "demo_mahalanobis"}
     assert logged <= names, logged - names
+
+
+def test_glossary_is_in_the_method_doc():
+    from pathlib import Path
+
+    doc = (Path(__file__).resolve().parents[1] / "docs" / "method.md").read_text()
+    names = [line.split("``")[1] for line in diag.__doc__.splitlines() if line.startswith("- ``")]
+    assert all(f"| `{name}` |" in doc for name in names)
