@@ -1,16 +1,16 @@
 # drlr train: the root config. Every key is documented here or in its group's yaml.
 # Override any key on the command line: `drlr train env=bucket_loading algo=drlr seed=11`.
 defaults:
-  - env: pendulum           # task: a gymnasium Box task or a project task (configs/env/)
-  - algo: sac               # method (configs/algo/)
+  - env: bucket_loading     # task: a project task or a gymnasium Box task (configs/env/)
+  - algo: drlr              # method (configs/algo/)
   - collector: single       # single | multisync | multiasync (configs/collector/)
   - logger: default         # csv + W&B (offline without an account or network)
-  - optional ref: bc        # how a reference policy is trained when the algo needs one (configs/ref/)
+  - ref: bc                 # how a reference policy is trained when the algo needs one (configs/ref/)
   - _self_
 
 seed: 0                     # seeds torch, numpy, python, the collector's envs (+ worker index)
-total_frames: 6000          # env frames to collect in the whole run
-init_random_frames: 1000    # first frames from a uniform random policy; no updates before them
+total_frames: 3000          # env frames to collect in the whole run (20 bucket-loading episodes)
+init_random_frames: 600     # first frames from a uniform random policy; no updates before them
 run_dir: null               # where logs and checkpoints go; null = runs/<env>-<algo>-s<seed>-<time>
 resume: null                # a run dir to continue (same run id, same step counter)
 log_interval: 1000          # frames between two logs of the same training metric
@@ -30,10 +30,10 @@ replay:
   beta: 0.4                 # importance-sampling exponent of prioritized replay
 
 eval:
-  interval: 2000            # frames between evaluations (and at the end)
+  interval: 1500            # frames between evaluations (and at the end)
   episodes: 5               # evaluation episodes (deterministic policy)
   video: false              # write an mp4 of the first episode (and upload it to W&B)
 
 checkpoint:
-  interval: 2000            # frames between checkpoints (and at the end)
+  interval: 1500            # frames between checkpoints (and at the end)
   keep: 2                   # checkpoints kept on disk

@@ -7,10 +7,10 @@ from drlr import DrlrError
 from drlr.config import compose
 
 
-def test_defaults_compose_to_sac_on_pendulum():
+def test_defaults_compose_to_drlr_on_bucket_loading():
     cfg = compose([])
-    assert cfg.env.name == "Pendulum-v1"
-    assert cfg.algo.name == "sac"
+    assert cfg.env.name == "bucket_loading"
+    assert cfg.algo.name == "drlr" and cfg.algo.uses_reference
     assert cfg.collector.kind == "single"
     assert list(cfg.logger.backends) == ["csv", "wandb"]
 

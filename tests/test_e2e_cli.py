@@ -12,6 +12,8 @@ from conftest import FAST, run_cli
 
 TRAIN = [
     *FAST,
+    "env=pendulum",
+    "algo=sac",
     "collector=multisync",
     "collector.num_workers=2",
     "collector.frames_per_batch=100",
@@ -86,6 +88,8 @@ def test_sigkilled_run_resumes_from_its_last_checkpoint(tmp_path):
     run = tmp_path / "run"
     args = [
         *FAST,
+        "env=pendulum",
+        "algo=sac",
         "init_random_frames=100",
         "collector.frames_per_batch=50",
         "algo.utd=0.2",
