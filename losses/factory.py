@@ -110,7 +110,9 @@ def net_config(cfg: Mapping[str, Any] | None) -> NetConfig:
     return NetConfig(**cfg)
 
 
-def resolve_entropy(algo_cfg: Mapping[str, Any], task_defaults: Mapping[str, Any]) -> tuple[float, bool]:
+def resolve_entropy(
+    algo_cfg: Mapping[str, Any], task_defaults: Mapping[str, Any]
+) -> tuple[float, bool]:
     """Initial entropy temperature and whether it is fixed: the algo's value, else the task's, else SAC's."""
     alpha = algo_cfg.get("alpha_init")
     fixed = algo_cfg.get("fixed_alpha")
@@ -127,21 +129,31 @@ def _values(params: Any) -> list[torch.Tensor]:
     return list(params.flatten_keys().values())
 
 
-def sac_optimizers(loss: SACLoss, algo_cfg: Mapping[str, Any], actor_interval: int = 1) -> dict[str, OptimizerGroup]:
+def sac_optimizers(
+    loss: SACLoss, algo_cfg: Mapping[str, Any], actor_interval: int = 1
+) -> dict[str, OptimizerGroup]:
     """Critic, actor and temperature optimisers of a SAC-family loss (separate learning rates)."""
     groups = {
-        "critic": OptimizerGroup(_adam(_values(loss.qvalue_network_params), algo_cfg["critic_lr"]), ["loss_qvalue"]),
+        "critic": OptimizerGroup(
+            _adam(_values(loss.qvalue_network_params), algo_cfg["critic_lr"]), ["loss_qvalue"]
+        ),
         "actor": OptimizerGroup(
-            _adam(_values(loss.actor_network_params), algo_cfg["actor_lr"]), ["loss_actor"], actor_interval
+            _adam(_values(loss.actor_network_params), algo_cfg["actor_lr"]),
+            ["loss_actor"],
+            actor_interval,
         ),
     }
     if not loss.fixed_alpha:
-        groups["alpha"] = OptimizerGroup(_adam([loss.log_alpha], algo_cfg["alpha_lr"]), ["loss_alpha"], actor_interval)
+        groups["alpha"] = OptimizerGroup(
+            _adam([loss.log_alpha], algo_cfg["alpha_lr"]), ["loss_alpha"], actor_interval
+        )
     return groups
 
 
 @register_algorithm("sac")
-def build_sac(algo_cfg: Mapping[str, Any], obs_dim: int, action_spec: Bounded, ctx: BuildContext) -> Algorithm:
+def build_sac(
+    algo_cfg: Mapping[str, Any], obs_dim: int, action_spec: Bounded, ctx: BuildContext
+) -> Algorithm:
     """Soft Actor-Critic (TorchRL's ``SACLoss``, twin critics, learned or fixed temperature)."""
     actor = make_sac_actor(obs_dim, action_spec, net_config(algo_cfg.get("actor_net")))
     critic = make_critic(obs_dim, action_spec.shape[-1], net_config(algo_cfg.get("critic_net")))
@@ -168,7 +180,9 @@ def build_sac(algo_cfg: Mapping[str, Any], obs_dim: int, action_spec: Bounded, c
 
 
 @register_algorithm("td3")
-def build_td3(algo_cfg: Mapping[str, Any], obs_dim: int, action_spec: Bounded, ctx: BuildContext) -> Algorithm:
+def build_td3(
+    algo_cfg: Mapping[str, Any], obs_dim: int, action_spec: Bounded, ctx: BuildContext
+) -> Algorithm:
     """TD3 (TorchRL's ``TD3Loss``): Gaussian exploration noise, target smoothing, delayed actor."""
     actor = make_deterministic_actor(obs_dim, action_spec, net_config(algo_cfg.get("actor_net")))
     critic = make_critic(obs_dim, action_spec.shape[-1], net_config(algo_cfg.get("critic_net")))
@@ -183,7 +197,9 @@ def build_td3(algo_cfg: Mapping[str, Any], obs_dim: int, action_spec: Bounded, c
     )
     loss.make_value_estimator(ValueEstimators.TD0, gamma=algo_cfg["gamma"])
     std = algo_cfg["exploration_std"]
-    noise = AdditiveGaussianModule(spec=action_spec, sigma_init=std, sigma_end=std, annealing_num_steps=1)
+    noise = AdditiveGaussianModule(
+        spec=action_spec, sigma_init=std, sigma_end=std, annealing_num_steps=1
+    )
     interval = algo_cfg.get("actor_update_interval", 2)
     return Algorithm(
         name="td3",
@@ -191,9 +207,13 @@ def build_td3(algo_cfg: Mapping[str, Any], obs_dim: int, action_spec: Bounded, c
         exploration_policy=TensorDictSequential(actor, noise),
         eval_policy=actor,
         optimizers={
-            "critic": OptimizerGroup(_adam(_values(loss.qvalue_network_params), algo_cfg["critic_lr"]), ["loss_qvalue"]),
+            "critic": OptimizerGroup(
+                _adam(_values(loss.qvalue_network_params), algo_cfg["critic_lr"]), ["loss_qvalue"]
+            ),
             "actor": OptimizerGroup(
-                _adam(_values(loss.actor_network_params), algo_cfg["actor_lr"]), ["loss_actor"], interval
+                _adam(_values(loss.actor_network_params), algo_cfg["actor_lr"]),
+                ["loss_actor"],
+                interval,
             ),
         },
         tau=algo_cfg["tau"],
