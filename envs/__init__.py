@@ -4,6 +4,13 @@
 by name; see :mod:`drlr.envs.factory`.
 """
 
-from drlr.envs.factory import PROJECT_ENVS, PROJECT_EXPERTS, EnvFactory, make_base_env, make_env, resolve
+from drlr.envs.factory import (
+    PROJECT_ENVS,
+    PROJECT_EXPERTS,
+    EnvFactory,
+    make_base_env,
+    make_env,
+    resolve,
+)
 
 __all__ = ["PROJECT_ENVS", "PROJECT_EXPERTS", "resolve", "EnvFactory", "make_base_env", "make_env"]

@@ -92,13 +92,19 @@ class _GymFactory:
 
 
 def make_base_env(
-    env_cfg: Mapping[str, Any], num_envs: int = 1, device: str = "cpu", seed: int = 0, render: bool = False
+    env_cfg: Mapping[str, Any],
+    num_envs: int = 1,
+    device: str = "cpu",
+    seed: int = 0,
+    render: bool = False,
 ) -> EnvBase:
     """The task without drlr's standard transforms (seeded); ``render`` enables rgb frames."""
     name = env_cfg["name"]
     if name in PROJECT_ENVS:
         task_kwargs = {k: v for k, v in env_cfg.items() if k not in _FACTORY_KEYS}
-        env = resolve(PROJECT_ENVS[name])(num_envs=num_envs, seed=seed, device=device, **task_kwargs)
+        env = resolve(PROJECT_ENVS[name])(
+            num_envs=num_envs, seed=seed, device=device, **task_kwargs
+        )
     else:
         env = _gym_env(name, num_envs, device, render)
         env.set_seed(seed)
@@ -106,7 +112,11 @@ def make_base_env(
 
 
 def make_env(
-    env_cfg: Mapping[str, Any], num_envs: int = 1, device: str = "cpu", seed: int = 0, render: bool = False
+    env_cfg: Mapping[str, Any],
+    num_envs: int = 1,
+    device: str = "cpu",
+    seed: int = 0,
+    render: bool = False,
 ) -> TransformedEnv:
     """The task with float32 observations, step counter, episode return and init tracker."""
     base = make_base_env(env_cfg, num_envs=num_envs, device=device, seed=seed, render=render)
@@ -120,7 +130,9 @@ def make_env(
 class EnvFactory:
     """Picklable ``make_env`` with bound arguments, for collector workers and evaluation."""
 
-    def __init__(self, env_cfg: Mapping[str, Any], num_envs: int = 1, device: str = "cpu", seed: int = 0):
+    def __init__(
+        self, env_cfg: Mapping[str, Any], num_envs: int = 1, device: str = "cpu", seed: int = 0
+    ):
         self.env_cfg = dict(env_cfg)
         self.num_envs, self.device, self.seed = num_envs, device, seed
 

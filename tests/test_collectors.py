@@ -2,12 +2,12 @@
 
 import pytest
 import torch
-from drlr.collectors import make_collector
-from drlr.envs import EnvFactory
 from tensordict.nn import TensorDictModule
 from torch import nn
 
 from drlr import DrlrError
+from drlr.collectors import make_collector
+from drlr.envs import EnvFactory
 
 ENV = {"name": "Pendulum-v1", "max_episode_steps": 50}
 

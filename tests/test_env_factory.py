@@ -2,10 +2,10 @@
 
 import pytest
 import torch
-from drlr.envs import make_env
 from torchrl.envs.utils import check_env_specs
 
 from drlr import DrlrError
+from drlr.envs import make_env
 
 PENDULUM = {"name": "Pendulum-v1", "max_episode_steps": 10}
 
