@@ -8,6 +8,7 @@ deterministic), SAC with its mean action. The long version is ``benchmarks/learn
 """
 
 import pytest
+import torch
 from omegaconf import OmegaConf
 
 from drlr.config import compose
@@ -30,6 +31,15 @@ BUDGET = [
     "progress=false",
     "seed=0",
 ]
+
+
+@pytest.fixture(autouse=True)
+def one_thread():
+    """Tiny networks: intra-op threads only contend on a shared CPU."""
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
 
 
 @pytest.fixture(scope="module")

@@ -14,6 +14,15 @@ FAST = {"steps": 300, "lr": 3e-3, "batch_size": 128, "gamma": 0.5, "net": {"hidd
 FAST["critic_net"] = FAST["net"]
 
 
+@pytest.fixture(autouse=True)
+def one_thread():
+    """Tiny networks: intra-op threads only contend on a shared CPU (30x slower measured here)."""
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
+
+
 def linear_expert_demos(n=256, seed=0):
     """a = clip(W s) on random states, rewarded by -||a - W s||^2: the expert is optimal."""
     g = torch.Generator().manual_seed(seed)
