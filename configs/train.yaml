@@ -19,7 +19,7 @@ threads: 1                  # torch intra-op threads of the learner (1: fastest 
 
 demos:
   path: null                # Minari dataset folder or .npz; null = the task's shipped demos, if any
-  prefill_replay: 0         # copy the first N demo transitions into online replay (authors' code: 128)
+  prefill_replay: null      # copy the first N demo transitions into online replay; null = the algo's prefill_replay (else 0)
 
 reference:
   checkpoint: null          # reference policy file (drlr ref train); null = train one at start

@@ -63,6 +63,13 @@ def mlp(in_features: int, out_features: int, cfg: NetConfig) -> nn.Module:
     )
 
 
+class _LayerNormMLP(nn.Sequential):
+    """An ``nn.Sequential`` that, like TorchRL's ``MLP``, concatenates several inputs (s, a) first."""
+
+    def forward(self, *inputs: torch.Tensor) -> torch.Tensor:
+        return super().forward(inputs[0] if len(inputs) == 1 else torch.cat(inputs, -1))
+
+
 def _mlp_with_layer_norm(in_features: int, out_features: int, cfg: NetConfig) -> nn.Module:
     """Linear -> LayerNorm -> activation (-> dropout) per hidden layer, then a linear head.
 
@@ -78,7 +85,7 @@ def _mlp_with_layer_norm(in_features: int, out_features: int, cfg: NetConfig) ->
             layers.append(nn.Dropout(cfg.dropout))
         width = h
     layers.append(nn.Linear(width, out_features))
-    return nn.Sequential(*layers)
+    return _LayerNormMLP(*layers)
 
 
 def _action_bounds(action_spec: Bounded) -> tuple[torch.Tensor, torch.Tensor]:

@@ -63,12 +63,16 @@ def shipped_demos(env_name: str) -> Path | None:
     return path if path.exists() else None
 
 
+def prefill_size(cfg: DictConfig) -> int:
+    """Demo transitions copied into the online replay: ``demos.prefill_replay``, else the algo's."""
+    n = cfg.demos.prefill_replay
+    return int(cfg.algo.get("prefill_replay", 0) if n is None else n)
+
+
 def needs_demos(cfg: DictConfig) -> bool:
     algo = cfg.algo
     return bool(
-        algo.get("uses_reference", False)
-        or algo.get("demo_batch_size", 0)
-        or cfg.demos.prefill_replay
+        algo.get("uses_reference", False) or algo.get("demo_batch_size", 0) or prefill_size(cfg)
     )
 
 
@@ -173,8 +177,8 @@ class TrainingRun:
             self.run_dir / "replay_scratch",
         )
         self.demo_storage = None if self.demos is None else DemoStorage(self.demos)
-        if self.demo_storage is not None and cfg.demos.prefill_replay and self.resume_state is None:
-            self.replay.extend(self.demo_storage.demos[: int(cfg.demos.prefill_replay)].clone())
+        if self.demo_storage is not None and prefill_size(cfg) and self.resume_state is None:
+            self.replay.extend(self.demo_storage.demos[: prefill_size(cfg)].clone())
         self.sampler = MixedSampler(
             self.replay, self.demo_storage, cfg.algo.batch_size, cfg.algo.get("demo_batch_size", 0)
         )
@@ -283,9 +287,10 @@ class TrainingRun:
         except ImportError:
             return {}
         if not hasattr(self, "_demo_gaussian"):
-            self._demo_gaussian = (
-                None if self.demos is None else DemoGaussian(self.demos["observation"])
-            )
+            gaussian = self.algorithm.extras.get("demo_gaussian")  # honours algo.ridge
+            if gaussian is None and self.demos is not None:
+                gaussian = DemoGaussian(self.demos["observation"])
+            self._demo_gaussian = gaussian
         if len(self.replay) == 0:
             return {}
         batch = self.sampler.sample()

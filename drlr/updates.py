@@ -44,7 +44,7 @@ class AlgorithmStepper(OptimizationStepper):
         no_demo_rows = not self.sampler.demo_batch_size
         if no_demo_rows or self.demos_in_loss or self.algorithm.reads_demo_rows:
             return batch
-        return batch[~batch["is_demo"].reshape(-1)]
+        return batch[batch["index"] >= 0]  # rows from the demo storage carry index -1
 
     def step(self, trainer: Trainer, sub_batch: TensorDictBase) -> TensorDictBase:
         batch = self._loss_batch(sub_batch)

@@ -21,9 +21,8 @@ from typing import Any
 
 import torch
 from tensordict.nn import TensorDictModuleBase, TensorDictSequential
-from torch import nn
 from torchrl.data import Bounded
-from torchrl.modules import AdditiveGaussianModule, ValueOperator
+from torchrl.modules import AdditiveGaussianModule
 from torchrl.objectives import ValueEstimators
 
 from drlr import DrlrError
@@ -39,7 +38,7 @@ from drlr.losses.factory import (
     sac_optimizers,
 )
 from drlr.losses.ibrl import IBRLLoss
-from drlr.nets import NetConfig, make_critic, make_deterministic_actor, make_sac_actor, mlp
+from drlr.nets import make_critic, make_deterministic_actor, make_sac_actor
 from drlr.selection import (
     DEMO_RULES,
     EVAL_MODES,
@@ -82,31 +81,11 @@ def _demo_gaussian(algo_cfg: Mapping[str, Any], ctx: BuildContext) -> DemoGaussi
     return DemoGaussian(ctx.demo_states, algo_cfg.get("ridge", 1e-3))
 
 
-class _ConcatInputs(nn.Module):
-    """Q network body on ``cat([observation, action], -1)`` (an ``nn.Sequential`` takes one input)."""
-
-    def __init__(self, body: nn.Module) -> None:
-        super().__init__()
-        self.body = body
-
-    def forward(self, *inputs: torch.Tensor) -> torch.Tensor:
-        return self.body(torch.cat(inputs, -1))
-
-
-def _critic(obs_dim: int, act_dim: int, cfg: NetConfig) -> ValueOperator:
-    """``make_critic``, with LayerNorm critics wrapped so that they read (observation, action)."""
-    if not cfg.layer_norm:
-        return make_critic(obs_dim, act_dim, cfg)
-    return ValueOperator(
-        _ConcatInputs(mlp(obs_dim + act_dim, 1, cfg)), in_keys=["observation", "action"]
-    )
-
-
 def _critics(algo_cfg: Mapping[str, Any], obs_dim: int, act_dim: int, default_n: int) -> list:
     """Independently initialised critics (TorchRL stacks a list as-is, no re-sampling)."""
     n = algo_cfg.get("num_qvalue_nets", default_n)
     cfg = net_config(algo_cfg.get("critic_net"))
-    return [_critic(obs_dim, act_dim, cfg) for _ in range(n)]
+    return [make_critic(obs_dim, act_dim, cfg) for _ in range(n)]
 
 
 def _policies(
