@@ -52,8 +52,7 @@ def mountain_car_demos(tmp_path_factory):
 
 
 def run(algo, tmp_path, *extra):
-    result = train(compose([*BUDGET, f"algo={algo}", f"run_dir={tmp_path / algo}", *extra]))
-    return result["eval"]
+    return train(compose([*BUDGET, f"algo={algo}", f"run_dir={tmp_path / algo}", *extra]))
 
 
 def test_drlr_reaches_the_flag_where_sac_does_not(mountain_car_demos, tmp_path):
@@ -70,9 +69,41 @@ def test_drlr_reaches_the_flag_where_sac_does_not(mountain_car_demos, tmp_path):
         "ref.net.hidden=[32,32]",
     )
     sac = run("sac", tmp_path)
+    d, s = drlr["eval"], sac["eval"]
     print(
-        f"MountainCar, 1600 frames, seed 0: DRLR eval success {drlr['eval/success']:.2f} "
-        f"return {drlr['eval/return']:.1f}; SAC eval success {sac['eval/success']:.2f} return {sac['eval/return']:.1f}"
+        f"MountainCar, 1600 frames, seed 0: DRLR eval success {d['eval/success']:.2f} return "
+        f"{d['eval/return']:.1f}, {drlr['train_successes']}/{drlr['train_episodes']} training episodes "
+        f"at the flag; SAC eval success {s['eval/success']:.2f} return {s['eval/return']:.1f}, "
+        f"{sac['train_successes']}/{sac['train_episodes']} training episodes at the flag"
     )
-    assert drlr["eval/success"] == 1.0 and drlr["eval/return"] > 80
-    assert sac["eval/success"] == 0.0 and sac["eval/return"] < 10
+    assert d["eval/success"] == 1.0 and d["eval/return"] > 80
+    assert s["eval/success"] == 0.0 and s["eval/return"] < 10
+    # exploration: once updates start, DRLR's behaviour policy reaches the flag, SAC's never does
+    assert drlr["train_successes"] >= 1 and sac["train_successes"] == 0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", [10, 11, 12])
+def test_long_run_the_rl_policy_alone_reaches_the_flag(mountain_car_demos, tmp_path, seed):
+    """15k frames, 64x64 nets, UTD 1, the RL policy pi evaluated alone (deterministic)."""
+    long = [
+        "total_frames=15000",
+        "init_random_frames=500",
+        "collector.frames_per_batch=250",
+        "algo.utd=1",
+        "algo.batch_size=128",
+        "algo.actor_net.hidden=[64,64]",
+        "algo.critic_net.hidden=[64,64]",
+        "eval.interval=15000",
+        "eval.episodes=5",
+        f"seed={seed}",
+    ]
+    drlr = run("drlr", tmp_path, *long, f"demos.path={mountain_car_demos}", "ref.steps=500")
+    sac = run("sac", tmp_path, *long)
+    for name, r in (("drlr", drlr), ("sac", sac)):
+        print(
+            f"{name} seed {seed}: {r['train_successes']}/{r['train_episodes']} training episodes at the flag, "
+            f"eval success {r['eval']['eval/success']}, eval return {r['eval']['eval/return']:.1f}"
+        )
+    assert drlr["eval"]["eval/success"] >= 0.8
+    assert drlr["train_successes"] > sac["train_successes"]
