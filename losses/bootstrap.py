@@ -14,9 +14,14 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
 import torch
 from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import TensorDictModuleBase
+from tensordict.utils import NestedKey
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from drlr import DrlrError
@@ -33,11 +38,46 @@ from drlr.selection import (
 )
 
 
+@dataclass
+class SelectionKeys:
+    """The keys a selection loss adds to those of its TorchRL base loss.
+
+    Attributes:
+        is_demo (NestedKey): ``[B, 1]`` bool, True on demo transitions.
+        index (NestedKey): replay index ``[B]``; rows with ``is_demo`` and ``index < 0`` are the
+            demo rows of a mixed batch (prefilled demo transitions in replay count as online).
+        observation (NestedKey): the state entry read by the reference policy and the critic.
+    """
+
+    is_demo: NestedKey = "is_demo"
+    index: NestedKey = "index"
+    observation: NestedKey = "observation"
+
+
 class BootstrapSelectionMixin:
     """Selection of the bootstrap action for a TorchRL SAC / TD3 loss (see the module docstring).
 
-    Call :meth:`_init_selection` at the end of the loss's ``__init__``.
+    Pass the base loss's keyword arguments through :meth:`_base_kwargs`, then call
+    :meth:`_init_selection` at the end of the loss's ``__init__``.
     """
+
+    @staticmethod
+    def _base_kwargs(
+        qvalue_network: Any, kwargs: dict[str, Any], actor_q_reduction: str, allowed: Sequence[str]
+    ) -> dict[str, Any]:
+        """Check ``actor_q_reduction``; a list of critics sets the ensemble size; l2 by default."""
+        if actor_q_reduction not in allowed:
+            raise DrlrError(
+                f"unknown actor_q_reduction {actor_q_reduction!r}: use one of {tuple(allowed)}"
+            )
+        if isinstance(qvalue_network, list):
+            kwargs["num_qvalue_nets"] = len(qvalue_network)
+        kwargs.setdefault("loss_function", "l2")
+        return kwargs
+
+    def _set_in_keys(self) -> None:
+        super()._set_in_keys()
+        self._in_keys = list(dict.fromkeys([*self._in_keys, self.tensor_keys.is_demo]))
 
     def _init_selection(
         self,

@@ -7,13 +7,11 @@ from dataclasses import dataclass
 import torch
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
-from tensordict.utils import NestedKey
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 from torchrl.objectives import SACLoss
 from torchrl.objectives.sac import compute_rsample_log_prob
 
-from drlr import DrlrError
-from drlr.losses.bootstrap import BootstrapSelectionMixin
+from drlr.losses.bootstrap import BootstrapSelectionMixin, SelectionKeys
 
 ACTOR_Q_REDUCTIONS = ("min", "mean")
 
@@ -71,19 +69,8 @@ class DRLRLoss(BootstrapSelectionMixin, SACLoss):
     """
 
     @dataclass
-    class _AcceptedKeys(SACLoss._AcceptedKeys):
-        """SACLoss's keys plus the demo flag and the observation.
-
-        Attributes:
-            is_demo (NestedKey): ``[B, 1]`` bool, True on demo transitions.
-            index (NestedKey): replay index ``[B]``; rows with ``is_demo`` and ``index < 0`` are the
-                demo rows of a mixed batch (prefilled demo transitions in replay count as online).
-            observation (NestedKey): the state entry read by the reference policy and the critic.
-        """
-
-        is_demo: NestedKey = "is_demo"
-        index: NestedKey = "index"
-        observation: NestedKey = "observation"
+    class _AcceptedKeys(SelectionKeys, SACLoss._AcceptedKeys):
+        """SACLoss's keys plus :class:`~drlr.losses.bootstrap.SelectionKeys` (is_demo, index, observation)."""
 
     default_keys = _AcceptedKeys
     tensor_keys: _AcceptedKeys
@@ -105,13 +92,9 @@ class DRLRLoss(BootstrapSelectionMixin, SACLoss):
         actor_q_reduction: str = "min",
         **sac_kwargs,
     ) -> None:
-        if actor_q_reduction not in ACTOR_Q_REDUCTIONS:
-            raise DrlrError(
-                f"unknown actor_q_reduction {actor_q_reduction!r}: use one of {ACTOR_Q_REDUCTIONS}"
-            )
-        if isinstance(qvalue_network, list):
-            sac_kwargs["num_qvalue_nets"] = len(qvalue_network)
-        sac_kwargs.setdefault("loss_function", "l2")
+        sac_kwargs = self._base_kwargs(
+            qvalue_network, sac_kwargs, actor_q_reduction, ACTOR_Q_REDUCTIONS
+        )
         super().__init__(actor_network, qvalue_network, **sac_kwargs)
         self.actor_q_reduction = actor_q_reduction
         self._init_selection(
@@ -125,10 +108,6 @@ class DRLRLoss(BootstrapSelectionMixin, SACLoss):
             num_min=num_min,
             demos_in_loss=demos_in_loss,
         )
-
-    def _set_in_keys(self) -> None:
-        super()._set_in_keys()
-        self._in_keys = list(dict.fromkeys([*self._in_keys, self.tensor_keys.is_demo]))
 
     def _compute_target_v2(self, tensordict: TensorDictBase) -> torch.Tensor:
         """Eq. target_est_sac: ``[B]`` targets with a* from the rule and the RL sample's log-prob."""

@@ -7,13 +7,11 @@ from dataclasses import dataclass
 import torch
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
-from tensordict.utils import NestedKey
 from torchrl.envs.utils import step_mdp
 from torchrl.objectives import TD3Loss
 from torchrl.objectives.utils import distance_loss
 
-from drlr import DrlrError
-from drlr.losses.bootstrap import BootstrapSelectionMixin
+from drlr.losses.bootstrap import BootstrapSelectionMixin, SelectionKeys
 
 ACTOR_Q_REDUCTIONS = ("first", "min", "mean")
 
@@ -62,19 +60,8 @@ class IBRLLoss(BootstrapSelectionMixin, TD3Loss):
     """
 
     @dataclass
-    class _AcceptedKeys(TD3Loss._AcceptedKeys):
-        """TD3Loss's keys plus the demo flag and the observation.
-
-        Attributes:
-            is_demo (NestedKey): ``[B, 1]`` bool, True on demo transitions.
-            index (NestedKey): replay index ``[B]``; rows with ``is_demo`` and ``index < 0`` are the
-                demo rows of a mixed batch (prefilled demo transitions in replay count as online).
-            observation (NestedKey): the state entry read by the reference policy and the critic.
-        """
-
-        is_demo: NestedKey = "is_demo"
-        index: NestedKey = "index"
-        observation: NestedKey = "observation"
+    class _AcceptedKeys(SelectionKeys, TD3Loss._AcceptedKeys):
+        """TD3Loss's keys plus :class:`~drlr.losses.bootstrap.SelectionKeys` (is_demo, index, observation)."""
 
     default_keys = _AcceptedKeys
     tensor_keys: _AcceptedKeys
@@ -96,13 +83,9 @@ class IBRLLoss(BootstrapSelectionMixin, TD3Loss):
         actor_q_reduction: str = "mean",
         **td3_kwargs,
     ) -> None:
-        if actor_q_reduction not in ACTOR_Q_REDUCTIONS:
-            raise DrlrError(
-                f"unknown actor_q_reduction {actor_q_reduction!r}: use one of {ACTOR_Q_REDUCTIONS}"
-            )
-        if isinstance(qvalue_network, list):
-            td3_kwargs["num_qvalue_nets"] = len(qvalue_network)
-        td3_kwargs.setdefault("loss_function", "l2")
+        td3_kwargs = self._base_kwargs(
+            qvalue_network, td3_kwargs, actor_q_reduction, ACTOR_Q_REDUCTIONS
+        )
         super().__init__(actor_network, qvalue_network, **td3_kwargs)
         self.actor_q_reduction = actor_q_reduction
         self._init_selection(
@@ -116,10 +99,6 @@ class IBRLLoss(BootstrapSelectionMixin, TD3Loss):
             num_min=num_min,
             demos_in_loss=demos_in_loss,
         )
-
-    def _set_in_keys(self) -> None:
-        super()._set_in_keys()
-        self._in_keys = list(dict.fromkeys([*self._in_keys, self.tensor_keys.is_demo]))
 
     def actor_loss(self, tensordict: TensorDictBase) -> tuple[torch.Tensor, dict]:
         """-Q(s, pi(s)) over the online rows, Q reduced over the ensemble by ``actor_q_reduction``."""
