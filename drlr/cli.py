@@ -70,9 +70,8 @@ def cmd_train(args: Sequence[str]) -> int:
     result = run.train()
     from drlr.evaluation import format_metrics
 
-    print(
-        f"drlr: finished at {result['frames']} frames; last evaluation: {format_metrics(result['eval'])}"
-    )
+    last = format_metrics(result["eval"]) if result["eval"] else "none (eval.interval=0)"
+    print(f"drlr: finished at {result['frames']} frames; last evaluation: {last}")
     print(f"drlr: logs in {run.run_dir} (metrics/, wandb/), checkpoint {result['checkpoint']}")
     return 0
 

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import torch
 from tensordict import TensorDict, TensorDictBase
-from torchrl.objectives import SoftUpdate
 from torchrl.trainers import OptimizationStepper, Trainer
 
 from drlr import DrlrError
@@ -36,7 +35,7 @@ class AlgorithmStepper(OptimizationStepper):
         self.sampler = sampler
         self.grad_clip = grad_clip
         self.demos_in_loss = demos_in_loss
-        self.target_updater = SoftUpdate(algorithm.loss, tau=algorithm.tau)
+        self.target_updater = algorithm.target_updater
         self.optimizer_step_count = 0
         self._finite = torch.ones((), dtype=torch.bool)
 

@@ -23,7 +23,7 @@ import torch
 from tensordict.nn import TensorDictModuleBase, TensorDictSequential
 from torchrl.data import Bounded
 from torchrl.modules import AdditiveGaussianModule
-from torchrl.objectives import ValueEstimators
+from torchrl.objectives import SoftUpdate, ValueEstimators
 
 from drlr import DrlrError
 from drlr.diagnostics import DemoGaussian
@@ -139,6 +139,7 @@ def _sac_family(
         **sel,
     )
     loss.make_value_estimator(ValueEstimators.TD0, gamma=algo_cfg["gamma"])
+    updater = SoftUpdate(loss, tau=algo_cfg["tau"])  # before the selector reads the targets
     exploration, evaluation = _policies(algo_cfg, loss, actor, actor, ctx, sel)
     return Algorithm(
         name=name,
@@ -149,6 +150,7 @@ def _sac_family(
         tau=algo_cfg["tau"],
         reads_demo_rows=True,  # the loss weights demo rows itself (no boolean indexing)
         extras={"demo_gaussian": _demo_gaussian(algo_cfg, ctx)},
+        target_updater=updater,
     )
 
 
@@ -175,6 +177,7 @@ def _td3_family(
         **sel,
     )
     loss.make_value_estimator(ValueEstimators.TD0, gamma=algo_cfg["gamma"])
+    updater = SoftUpdate(loss, tau=algo_cfg["tau"])  # before the selector reads the targets
     std = algo_cfg["exploration_std"]
     noise = AdditiveGaussianModule(
         spec=action_spec, sigma_init=std, sigma_end=std, annealing_num_steps=1
@@ -202,6 +205,7 @@ def _td3_family(
         tau=algo_cfg["tau"],
         reads_demo_rows=True,  # the loss weights demo rows itself (no boolean indexing)
         extras={"demo_gaussian": _demo_gaussian(algo_cfg, ctx)},
+        target_updater=updater,
     )
 
 

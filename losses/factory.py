@@ -9,7 +9,9 @@ An :class:`Algorithm` is everything the trainer needs from a method:
 - ``eval_policy``: what acts in evaluation, under deterministic exploration;
 - ``optimizers``: one :class:`OptimizerGroup` per set of loss terms, each stepped every
   ``interval`` gradient steps (TD3-style delayed actor updates);
-- ``tau``: the target networks' soft-update rate, applied after every gradient step;
+- ``tau``: the target networks' soft-update rate, applied after every gradient step by
+  ``target_updater`` (TorchRL's ``SoftUpdate``; built from ``tau`` unless a builder made it first,
+  which it must before reading the loss's target parameters);
 - ``reads_demo_rows``: the loss consumes the demo rows of the batch itself (DRLR's comparison);
   otherwise the trainer feeds it the online rows only, unless ``algo.demos_in_loss`` is set.
 
@@ -30,7 +32,7 @@ import torch
 from tensordict.nn import TensorDictModuleBase, TensorDictSequential
 from torchrl.data import Bounded
 from torchrl.modules import AdditiveGaussianModule
-from torchrl.objectives import LossModule, SACLoss, TD3Loss, ValueEstimators
+from torchrl.objectives import LossModule, SACLoss, SoftUpdate, TD3Loss, ValueEstimators
 
 from drlr import DrlrError
 from drlr.nets import NetConfig, make_critic, make_deterministic_actor, make_sac_actor
@@ -61,6 +63,11 @@ class Algorithm:
     tau: float
     reads_demo_rows: bool = False
     extras: dict[str, Any] = field(default_factory=dict)
+    target_updater: SoftUpdate | None = None
+
+    def __post_init__(self) -> None:
+        if self.target_updater is None:
+            self.target_updater = SoftUpdate(self.loss, tau=self.tau)
 
 
 @dataclass
