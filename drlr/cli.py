@@ -72,6 +72,11 @@ def cmd_train(args: Sequence[str]) -> int:
 
     last = format_metrics(result["eval"]) if result["eval"] else "none (eval.interval=0)"
     print(f"drlr: finished at {result['frames']} frames; last evaluation: {last}")
+    if result["train_episodes"]:
+        print(
+            f"drlr: {result['train_successes']} of {result['train_episodes']} training episodes "
+            "succeeded (with the behaviour policy: for DRLR, the action selector)"
+        )
     print(f"drlr: logs in {run.run_dir} (metrics/, wandb/), checkpoint {result['checkpoint']}")
     return 0
 
