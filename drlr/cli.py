@@ -72,7 +72,7 @@ def cmd_train(args: Sequence[str]) -> int:
 
     last = format_metrics(result["eval"]) if result["eval"] else "none (eval.interval=0)"
     print(f"drlr: finished at {result['frames']} frames; last evaluation: {last}")
-    if result["train_episodes"]:
+    if result["train_episodes"] and result["train_successes"] is not None:
         print(
             f"drlr: {result['train_successes']} of {result['train_episodes']} training episodes "
             "succeeded (with the behaviour policy: for DRLR, the action selector)"

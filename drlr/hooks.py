@@ -91,6 +91,7 @@ class CollectionLogHook(TrainerHookBase):
         self.replay, self.success_on_termination = replay, success_on_termination
         self._t0, self._frames0 = time.perf_counter(), None
         self.episodes = self.successes = 0
+        self.has_success = False  # whether the task defines success at all
 
     def __call__(self, batch: TensorDictBase) -> dict[str, Any]:
         out = collection_metrics(batch, len(self.replay), self.success_on_termination)
@@ -109,8 +110,10 @@ class CollectionLogHook(TrainerHookBase):
         self.episodes += int(done.sum())
         if ("next", "success") in flat.keys(True):
             self.successes += int(flat["next", "success"].reshape(-1)[done].sum())
+            self.has_success = True
         elif self.success_on_termination:
             self.successes += int(flat["next", "terminated"].reshape(-1)[done].sum())
+            self.has_success = True
 
     def state_dict(self) -> dict:
         return {"episodes": self.episodes, "successes": self.successes}

@@ -355,7 +355,9 @@ class TrainingRun:
             "eval": self.last_eval,
             "checkpoint": str(getattr(self, "last_checkpoint", "")),
             "train_episodes": self.collection_log.episodes,
-            "train_successes": self.collection_log.successes,
+            "train_successes": self.collection_log.successes
+            if self.collection_log.has_success
+            else None,
         }
 
 
