@@ -116,10 +116,15 @@ class CollectionLogHook(TrainerHookBase):
             self.has_success = True
 
     def state_dict(self) -> dict:
-        return {"episodes": self.episodes, "successes": self.successes}
+        return {
+            "episodes": self.episodes,
+            "successes": self.successes,
+            "has_success": self.has_success,
+        }
 
     def load_state_dict(self, state_dict: dict) -> None:
         self.episodes, self.successes = state_dict["episodes"], state_dict["successes"]
+        self.has_success = state_dict.get("has_success", False)
 
     def register(self, trainer: Trainer, name: str = "collection_log") -> None:
         self._trainer = trainer
