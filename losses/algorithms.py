@@ -90,13 +90,17 @@ def _critics(algo_cfg: Mapping[str, Any], obs_dim: int, act_dim: int, default_n:
 
 def _policies(
     algo_cfg, loss, rl_policy, actor, ctx, sel
-) -> tuple[TensorDictModuleBase, TensorDictModuleBase]:
-    """Exploration and evaluation policies: the selector (hybrid) or the RL policy alone."""
+) -> tuple[TensorDictModuleBase, TensorDictModuleBase, dict[str, TensorDictModuleBase]]:
+    """Exploration and evaluation policies, and every policy evaluation may use by name.
+
+    The selector (``hybrid``) or the RL policy alone (``rl``); under deterministic exploration the
+    selector adds no exploration noise, so it doubles as the hybrid evaluation policy.
+    """
     eval_mode = algo_cfg.get("eval_policy", "rl")
     if eval_mode not in EVAL_MODES:
         raise DrlrError(f"unknown eval_policy {eval_mode!r}: choose one of {list(EVAL_MODES)}")
     if sel["rule"] == "none":
-        return rl_policy, actor
+        return rl_policy, actor, {"rl": actor}
     selector = ActionSelector(
         rl_policy,
         ctx.reference,
@@ -106,7 +110,8 @@ def _policies(
         compare_batch_size=algo_cfg.get("compare_batch_size", 128),
         **sel,
     )
-    return selector, (selector if eval_mode == "hybrid" else actor)
+    evaluation = selector if eval_mode == "hybrid" else actor
+    return selector, evaluation, {"rl": actor, "hybrid": selector}
 
 
 def _target_entropy(algo_cfg: Mapping[str, Any], act_dim: int) -> float | str:
@@ -140,7 +145,7 @@ def _sac_family(
     )
     loss.make_value_estimator(ValueEstimators.TD0, gamma=algo_cfg["gamma"])
     updater = SoftUpdate(loss, tau=algo_cfg["tau"])  # before the selector reads the targets
-    exploration, evaluation = _policies(algo_cfg, loss, actor, actor, ctx, sel)
+    exploration, evaluation, eval_policies = _policies(algo_cfg, loss, actor, actor, ctx, sel)
     return Algorithm(
         name=name,
         loss=loss,
@@ -149,7 +154,7 @@ def _sac_family(
         optimizers=sac_optimizers(loss, algo_cfg, algo_cfg.get("actor_update_interval", 1)),
         tau=algo_cfg["tau"],
         reads_demo_rows=True,  # the loss weights demo rows itself (no boolean indexing)
-        extras={"demo_gaussian": _demo_gaussian(algo_cfg, ctx)},
+        extras={"demo_gaussian": _demo_gaussian(algo_cfg, ctx), "eval_policies": eval_policies},
         target_updater=updater,
     )
 
@@ -183,7 +188,7 @@ def _td3_family(
         spec=action_spec, sigma_init=std, sigma_end=std, annealing_num_steps=1
     )
     acting = InferenceMode(actor) if net_config(algo_cfg.get("actor_net")).dropout else actor
-    exploration, evaluation = _policies(
+    exploration, evaluation, eval_policies = _policies(
         algo_cfg, loss, TensorDictSequential(acting, noise), acting, ctx, sel
     )
     critic_params = list(loss.qvalue_network_params.flatten_keys().values())
@@ -204,7 +209,7 @@ def _td3_family(
         },
         tau=algo_cfg["tau"],
         reads_demo_rows=True,  # the loss weights demo rows itself (no boolean indexing)
-        extras={"demo_gaussian": _demo_gaussian(algo_cfg, ctx)},
+        extras={"demo_gaussian": _demo_gaussian(algo_cfg, ctx), "eval_policies": eval_policies},
         target_updater=updater,
     )
 
