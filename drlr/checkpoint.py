@@ -2,8 +2,8 @@
 
 Each checkpoint is a folder ``ckpt-<frames>`` holding ``state.pt`` (networks, optimisers, loss
 state such as the entropy temperature, counters, RNG states, the logger's run id) and ``replay/``
-(the online replay buffer, TorchRL's ``dumps`` format). It is written under a temporary name and
-renamed when complete; the file ``latest`` (replaced atomically) names the newest complete one.
+(the filled rows of the online replay buffer, their priorities and the writer cursor). It is
+written under a temporary name and renamed when complete; the file ``latest`` (replaced atomically) names the newest complete one.
 A run killed at any moment, even with SIGKILL, therefore resumes from its last complete
 checkpoint and loses at most the work done since then. Older checkpoints beyond ``keep`` are removed.
 """
@@ -13,6 +13,7 @@ from __future__ import annotations
 import os
 import random
 import shutil
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -52,10 +53,13 @@ def save_checkpoint(
     run_dir: str | os.PathLike,
     frames: int,
     state: dict[str, Any],
-    replay: Any = None,
+    write_extra: Callable[[Path], None] | None = None,
     keep: int = 2,
 ) -> Path:
-    """Write ``ckpt-<frames>`` atomically, point ``latest`` at it, prune old ones."""
+    """Write ``ckpt-<frames>`` atomically, point ``latest`` at it, prune old ones.
+
+    ``write_extra(folder)`` writes further parts (the replay buffer) into the checkpoint folder.
+    """
     root = Path(run_dir) / "checkpoints"
     root.mkdir(parents=True, exist_ok=True)
     name = f"ckpt-{frames:010d}"
@@ -63,8 +67,8 @@ def save_checkpoint(
     shutil.rmtree(tmp, ignore_errors=True)
     tmp.mkdir()
     torch.save(state, tmp / "state.pt")
-    if replay is not None:
-        replay.dumps(tmp / "replay")
+    if write_extra is not None:
+        write_extra(tmp)
     final = root / name
     shutil.rmtree(final, ignore_errors=True)
     os.replace(tmp, final)

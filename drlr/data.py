@@ -308,6 +308,43 @@ def make_online_replay(
     )
 
 
+def save_replay(replay: TensorDictPrioritizedReplayBuffer, path: str | os.PathLike) -> None:
+    """Checkpoint the filled part of a prioritized replay: rows, priorities, writer cursor.
+
+    TorchRL's ``dumps`` copies the whole capacity (73 MB for an almost empty 300k drawer buffer)
+    and reads the priority trees element by element; this writes only the ``len(replay)`` rows.
+    """
+    path = Path(path)
+    path.mkdir(parents=True, exist_ok=True)
+    n = len(replay)
+    idx = np.arange(n)
+    sampler = replay.sampler
+    meta = {
+        "len": n,
+        "writer": replay._writer.state_dict(),
+        "max_priority": sampler._max_priority,
+        "sum": torch.as_tensor(sampler._sum_tree[idx]) if n else torch.zeros(0),
+        "min": torch.as_tensor(sampler._min_tree[idx]) if n else torch.zeros(0),
+    }
+    torch.save(meta, path / "replay_meta.pt")
+    if n:
+        replay.storage.get(torch.arange(n)).memmap(prefix=path / "rows")
+
+
+def load_replay(replay: TensorDictPrioritizedReplayBuffer, path: str | os.PathLike) -> None:
+    """Restore :func:`save_replay`'s checkpoint into an empty buffer of the same capacity."""
+    path = Path(path)
+    meta = torch.load(path / "replay_meta.pt", weights_only=False)
+    n = meta["len"]
+    if n:
+        replay.extend(TensorDict.load_memmap(path / "rows").clone())
+        idx = np.arange(n)
+        replay.sampler._sum_tree[idx] = meta["sum"].numpy()
+        replay.sampler._min_tree[idx] = meta["min"].numpy()
+    replay.sampler._max_priority = meta["max_priority"]
+    replay._writer.load_state_dict(meta["writer"])
+
+
 class DemoStorage(TensorDictReplayBuffer):
     """A fixed buffer holding the demo transitions (uniform sampling, never overwritten)."""
 

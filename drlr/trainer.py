@@ -26,7 +26,15 @@ from torchrl.trainers import Trainer
 from drlr import DrlrError
 from drlr.checkpoint import latest_checkpoint, load_state, rng_state, save_checkpoint, set_rng_state
 from drlr.collectors import make_collector
-from drlr.data import DemoStorage, MixedSampler, fingerprint, load_demos, make_online_replay
+from drlr.data import (
+    DemoStorage,
+    MixedSampler,
+    fingerprint,
+    load_demos,
+    load_replay,
+    make_online_replay,
+    save_replay,
+)
 from drlr.envs import EnvFactory, make_env
 from drlr.evaluation import evaluate
 from drlr.hooks import (
@@ -317,7 +325,7 @@ class TrainingRun:
             self.run_dir,
             frames,
             self.state_dict(frames),
-            self.replay,
+            lambda folder: save_replay(self.replay, folder / "replay"),
             keep=int(self.cfg.checkpoint.keep),
         )
         self.last_checkpoint = path
@@ -336,7 +344,7 @@ class TrainingRun:
         self.collection_log.load_state_dict(
             state.get("collection", {"episodes": 0, "successes": 0})
         )
-        self.replay.loads(latest_checkpoint(self.run_dir) / "replay")
+        load_replay(self.replay, latest_checkpoint(self.run_dir) / "replay")
         set_rng_state(state["rng"])
 
     # ------------------------------------------------------------------------------------ run

@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 import torch
+from tensordict import TensorDict
 
 from drlr import DrlrError
 from drlr.data import (
@@ -11,8 +12,10 @@ from drlr.data import (
     as_transitions,
     fingerprint,
     load_demos,
+    load_replay,
     make_online_replay,
     read_minari,
+    save_replay,
     write_minari,
 )
 
@@ -150,3 +153,32 @@ def test_alpha_zero_samples_uniformly(tmp_path, pendulum_episodes):
     online.update_tensordict_priority(batch)
     counts = torch.bincount(online.sample(30_000)["index"], minlength=60).float()
     assert counts.std() / counts.mean() < 0.1  # uniform: ~500 each, no row favoured
+
+
+@pytest.mark.parametrize("written", [30, 130])  # partly filled, and wrapped around (capacity 100)
+def test_replay_checkpoint_round_trip_keeps_rows_priorities_and_cursor(tmp_path, written):
+    def rows(n, start):
+        return TensorDict(
+            {"x": torch.arange(start, start + n, dtype=torch.float32).unsqueeze(-1)}, [n]
+        )
+
+    a = make_online_replay(100, alpha=0.6, beta=0.4, scratch_dir=tmp_path / "a")
+    a.extend(rows(written, 0))
+    sample = a.sample(16)
+    sample.set("td_error", torch.rand(16) * 10)
+    a.update_tensordict_priority(sample)
+    save_replay(a, tmp_path / "ckpt")
+    b = make_online_replay(100, alpha=0.6, beta=0.4, scratch_dir=tmp_path / "b")
+    load_replay(b, tmp_path / "ckpt")
+    n = len(a)
+    assert len(b) == n and b._writer.state_dict() == a._writer.state_dict()
+    assert torch.equal(b.storage.get(torch.arange(n))["x"], a.storage.get(torch.arange(n))["x"])
+    idx = np.arange(n)
+    assert np.array_equal(b.sampler._sum_tree[idx], a.sampler._sum_tree[idx])
+    assert np.array_equal(b.sampler._min_tree[idx], a.sampler._min_tree[idx])
+    for rb in (a, b):  # both continue writing at the same place
+        rb.extend(rows(5, 1000))
+    assert torch.equal(
+        a.storage.get(torch.arange(len(a)))["x"], b.storage.get(torch.arange(len(b)))["x"]
+    )
+    assert sum(p.stat().st_size for p in (tmp_path / "ckpt").rglob("*") if p.is_file()) < 20_000
