@@ -2,9 +2,9 @@
 
 import pytest
 import torch
+from fixed_nets import CatLinear, Const
 from tensordict import TensorDict
 from tensordict.nn import TensorDictModule
-from torch import nn
 from torchrl.data import Bounded
 from torchrl.modules import ValueOperator
 
@@ -21,20 +21,6 @@ from drlr.losses import Algorithm, DRLRLoss
 from drlr.nets import make_sac_actor
 
 SPEC = Bounded(-torch.ones(1), torch.ones(1), (1,))
-
-
-class CatLinear(nn.Linear):
-    def forward(self, obs, action):
-        return super().forward(torch.cat([obs, action], -1))
-
-
-class Const(nn.Module):
-    def __init__(self, value):
-        super().__init__()
-        self.register_buffer("value", torch.tensor([value]))
-
-    def forward(self, obs):
-        return self.value.expand(*obs.shape[:-1], 1)
 
 
 def critic(w):

@@ -2,12 +2,11 @@
 
 import pytest
 import torch
+from fixed_nets import HEADS, Const, critic, q_by_hand
 from tensordict import TensorDict
 from tensordict.nn import TensorDictModule
-from torch import nn
 from torchrl.data import Bounded
 from torchrl.envs.utils import ExplorationType, set_exploration_type
-from torchrl.modules import ValueOperator
 from torchrl.objectives.sac import compute_rsample_log_prob
 
 from drlr import DrlrError
@@ -16,36 +15,6 @@ from drlr.nets import NetConfig, make_sac_actor
 
 GAMMA, ALPHA, MU = 0.9, 0.5, 0.25
 SPEC = Bounded(-torch.ones(1), torch.ones(1), (1,))
-# Q_k(s, a) = u_k . s + v_k a + b_k, two heads
-HEADS = [([1.0, 0.0], 1.0, 0.0), ([0.0, 1.0], -1.0, 0.5)]
-
-
-class CatLinear(nn.Linear):
-    def forward(self, obs, action):
-        return super().forward(torch.cat([obs, action], -1))
-
-
-class Const(nn.Module):
-    def __init__(self, value):
-        super().__init__()
-        self.register_buffer("value", torch.tensor([value]))
-
-    def forward(self, obs):
-        return self.value.expand(*obs.shape[:-1], 1)
-
-
-def critic(u, v, b):
-    lin = CatLinear(3, 1)
-    with torch.no_grad():
-        lin.weight.copy_(torch.tensor([[*u, v]]))
-        lin.bias.fill_(b)
-    return ValueOperator(lin, in_keys=["observation", "action"])
-
-
-def q_by_hand(s, a, heads=HEADS):
-    """min_k (u_k . s + v_k a + b_k) for s [B, 2], a [B, 1] -> [B]."""
-    qs = [s @ torch.tensor(u) + v * a[:, 0] + b for u, v, b in heads]
-    return torch.stack(qs).min(0)[0]
 
 
 def make(rule="drlr", heads=HEADS, **kw):

@@ -3,44 +3,17 @@
 import pytest
 import torch
 import yaml
+from fixed_nets import HEADS, Const, critic, q_by_hand
 from tensordict import TensorDict
 from tensordict.nn import TensorDictModule
 from torch import nn
 from torchrl.data import Bounded
-from torchrl.modules import ValueOperator
 
 from drlr.losses import BuildContext, IBRLLoss, make_algorithm
 from drlr.nets import NetConfig, make_deterministic_actor
 
 GAMMA, MU = 0.9, 0.25
 SPEC = Bounded(-torch.ones(1), torch.ones(1), (1,))
-HEADS = [([1.0, 0.0], 1.0, 0.0), ([0.0, 1.0], -1.0, 0.5)]
-
-
-class CatLinear(nn.Linear):
-    def forward(self, obs, action):
-        return super().forward(torch.cat([obs, action], -1))
-
-
-class Const(nn.Module):
-    def __init__(self, value):
-        super().__init__()
-        self.register_buffer("value", torch.tensor([value]))
-
-    def forward(self, obs):
-        return self.value.expand(*obs.shape[:-1], 1)
-
-
-def critic(u, v, b):
-    lin = CatLinear(3, 1)
-    with torch.no_grad():
-        lin.weight.copy_(torch.tensor([[*u, v]]))
-        lin.bias.fill_(b)
-    return ValueOperator(lin, in_keys=["observation", "action"])
-
-
-def q_by_hand(s, a, heads=HEADS):
-    return torch.stack([s @ torch.tensor(u) + v * a[:, 0] + b for u, v, b in heads]).min(0)[0]
 
 
 def reference():

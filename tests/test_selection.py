@@ -4,9 +4,8 @@ import pickle
 
 import pytest
 import torch
+from fixed_nets import CatLinear, const_policy  # noqa: E402
 from tensordict import TensorDict
-from tensordict.nn import TensorDictModule
-from torch import nn
 from torchrl.collectors import MultiSyncCollector
 from torchrl.data import Bounded
 from torchrl.envs.utils import ExplorationType, set_exploration_type
@@ -104,28 +103,6 @@ def test_nearest_demo_states_euclidean_and_mahalanobis():
 
 
 # -- ActionSelector ------------------------------------------------------------------------------
-
-
-class Const(nn.Module):
-    """An action that is a constant (a buffer, so it ships with the module)."""
-
-    def __init__(self, value: float) -> None:
-        super().__init__()
-        self.register_buffer("value", torch.tensor([value]))
-
-    def forward(self, obs):
-        return self.value.expand(*obs.shape[:-1], 1)
-
-
-def const_policy(value: float) -> TensorDictModule:
-    return TensorDictModule(Const(value), in_keys=["observation"], out_keys=["action"])
-
-
-class CatLinear(nn.Linear):
-    """A linear Q network on cat([observation, action])."""
-
-    def forward(self, obs, action):
-        return super().forward(torch.cat([obs, action], -1))
 
 
 def linear_critic(w_obs: float, w_act: float) -> ValueOperator:
