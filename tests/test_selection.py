@@ -4,7 +4,7 @@ import pickle
 
 import pytest
 import torch
-from fixed_nets import CatLinear, const_policy  # noqa: E402
+from fixed_nets import CatLinear, const_policy
 from tensordict import TensorDict
 from torchrl.collectors import MultiSyncCollector
 from torchrl.data import Bounded
