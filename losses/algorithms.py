@@ -19,10 +19,8 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any
 
-import torch
 from tensordict.nn import TensorDictModuleBase, TensorDictSequential
 from torchrl.data import Bounded
-from torchrl.modules import AdditiveGaussianModule
 from torchrl.objectives import SoftUpdate, ValueEstimators
 
 from drlr import DrlrError
@@ -31,7 +29,8 @@ from drlr.losses.drlr import DRLRLoss
 from drlr.losses.factory import (
     Algorithm,
     BuildContext,
-    OptimizerGroup,
+    actor_critic_optimizers,
+    gaussian_exploration,
     net_config,
     register_algorithm,
     resolve_entropy,
@@ -183,30 +182,18 @@ def _td3_family(
     )
     loss.make_value_estimator(ValueEstimators.TD0, gamma=algo_cfg["gamma"])
     updater = SoftUpdate(loss, tau=algo_cfg["tau"])  # before the selector reads the targets
-    std = algo_cfg["exploration_std"]
-    noise = AdditiveGaussianModule(
-        spec=action_spec, sigma_init=std, sigma_end=std, annealing_num_steps=1
-    )
+    noise = gaussian_exploration(action_spec, algo_cfg["exploration_std"])
     acting = InferenceMode(actor) if net_config(algo_cfg.get("actor_net")).dropout else actor
     exploration, evaluation, eval_policies = _policies(
         algo_cfg, loss, TensorDictSequential(acting, noise), acting, ctx, sel
     )
-    critic_params = list(loss.qvalue_network_params.flatten_keys().values())
-    actor_params = list(loss.actor_network_params.flatten_keys().values())
     interval = algo_cfg.get("actor_update_interval", 2)
     return Algorithm(
         name=name,
         loss=loss,
         exploration_policy=exploration,
         eval_policy=evaluation,
-        optimizers={
-            "critic": OptimizerGroup(
-                torch.optim.Adam(critic_params, lr=algo_cfg["critic_lr"]), ["loss_qvalue"]
-            ),
-            "actor": OptimizerGroup(
-                torch.optim.Adam(actor_params, lr=algo_cfg["actor_lr"]), ["loss_actor"], interval
-            ),
-        },
+        optimizers=actor_critic_optimizers(loss, algo_cfg, interval),
         tau=algo_cfg["tau"],
         reads_demo_rows=True,  # the loss weights demo rows itself (no boolean indexing)
         extras={"demo_gaussian": _demo_gaussian(algo_cfg, ctx), "eval_policies": eval_policies},

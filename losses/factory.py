@@ -136,11 +136,11 @@ def _values(params: Any) -> list[torch.Tensor]:
     return list(params.flatten_keys().values())
 
 
-def sac_optimizers(
-    loss: SACLoss, algo_cfg: Mapping[str, Any], actor_interval: int = 1
+def actor_critic_optimizers(
+    loss: LossModule, algo_cfg: Mapping[str, Any], actor_interval: int = 1
 ) -> dict[str, OptimizerGroup]:
-    """Critic, actor and temperature optimisers of a SAC-family loss (separate learning rates)."""
-    groups = {
+    """Critic optimiser (every step) and actor optimiser (every ``actor_interval`` steps)."""
+    return {
         "critic": OptimizerGroup(
             _adam(_values(loss.qvalue_network_params), algo_cfg["critic_lr"]), ["loss_qvalue"]
         ),
@@ -150,11 +150,25 @@ def sac_optimizers(
             actor_interval,
         ),
     }
+
+
+def sac_optimizers(
+    loss: SACLoss, algo_cfg: Mapping[str, Any], actor_interval: int = 1
+) -> dict[str, OptimizerGroup]:
+    """Critic, actor and temperature optimisers of a SAC-family loss (separate learning rates)."""
+    groups = actor_critic_optimizers(loss, algo_cfg, actor_interval)
     if not loss.fixed_alpha:
         groups["alpha"] = OptimizerGroup(
             _adam([loss.log_alpha], algo_cfg["alpha_lr"]), ["loss_alpha"], actor_interval
         )
     return groups
+
+
+def gaussian_exploration(action_spec: Bounded, std: float) -> AdditiveGaussianModule:
+    """TD3's constant-std Gaussian action noise (active only under random exploration)."""
+    return AdditiveGaussianModule(
+        spec=action_spec, sigma_init=std, sigma_end=std, annealing_num_steps=1
+    )
 
 
 @register_algorithm("sac")
@@ -203,25 +217,13 @@ def build_td3(
         loss_function=algo_cfg.get("loss_function", "l2"),
     )
     loss.make_value_estimator(ValueEstimators.TD0, gamma=algo_cfg["gamma"])
-    std = algo_cfg["exploration_std"]
-    noise = AdditiveGaussianModule(
-        spec=action_spec, sigma_init=std, sigma_end=std, annealing_num_steps=1
-    )
+    noise = gaussian_exploration(action_spec, algo_cfg["exploration_std"])
     interval = algo_cfg.get("actor_update_interval", 2)
     return Algorithm(
         name="td3",
         loss=loss,
         exploration_policy=TensorDictSequential(actor, noise),
         eval_policy=actor,
-        optimizers={
-            "critic": OptimizerGroup(
-                _adam(_values(loss.qvalue_network_params), algo_cfg["critic_lr"]), ["loss_qvalue"]
-            ),
-            "actor": OptimizerGroup(
-                _adam(_values(loss.actor_network_params), algo_cfg["actor_lr"]),
-                ["loss_actor"],
-                interval,
-            ),
-        },
+        optimizers=actor_critic_optimizers(loss, algo_cfg, interval),
         tau=algo_cfg["tau"],
     )
