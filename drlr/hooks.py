@@ -26,6 +26,17 @@ from torchrl.trainers import Trainer, TrainerHookBase
 from drlr.data import MixedSampler, as_transitions
 from drlr.updates import AlgorithmStepper
 
+
+class StatelessHook(TrainerHookBase):
+    """A hook whose state lives elsewhere (the run's checkpoint): nothing to save or load."""
+
+    def state_dict(self) -> dict:
+        return {}
+
+    def load_state_dict(self, state_dict: dict) -> None:
+        return None
+
+
 ACTING_KEYS = {
     "ref_selected": "acting/ref_selected",
     "q_ref": "acting/q_ref",
@@ -33,7 +44,7 @@ ACTING_KEYS = {
 }
 
 
-class ReplayHook(TrainerHookBase):
+class ReplayHook(StatelessHook):
     """Online replay writes and mixed-batch sampling."""
 
     def __init__(self, replay: TensorDictPrioritizedReplayBuffer, sampler: MixedSampler) -> None:
@@ -45,12 +56,6 @@ class ReplayHook(TrainerHookBase):
 
     def sample(self, batch: TensorDictBase) -> TensorDictBase:
         return self.sampler.sample()
-
-    def state_dict(self) -> dict:
-        return {}
-
-    def load_state_dict(self, state_dict: dict) -> None:
-        return None
 
     def register(self, trainer: Trainer, name: str = "replay") -> None:
         trainer.register_op("batch_process", self.extend)
@@ -131,7 +136,7 @@ class CollectionLogHook(TrainerHookBase):
         trainer.register_op("pre_steps_log", self)
 
 
-class RoundEndHook(TrainerHookBase):
+class RoundEndHook(StatelessHook):
     """After an update round: stop on non-finite losses, then push weights to the workers."""
 
     def __init__(self, stepper: AlgorithmStepper, collector: BaseCollector) -> None:
@@ -141,18 +146,12 @@ class RoundEndHook(TrainerHookBase):
         self.stepper.check_finite(self._trainer.collected_frames)
         self.collector.update_policy_weights_()
 
-    def state_dict(self) -> dict:
-        return {}
-
-    def load_state_dict(self, state_dict: dict) -> None:
-        return None
-
     def register(self, trainer: Trainer, name: str = "round_end") -> None:
         self._trainer = trainer
         trainer.register_op("post_steps", self)
 
 
-class EvalCheckpointHook(TrainerHookBase):
+class EvalCheckpointHook(StatelessHook):
     """Every ``eval_interval`` frames: evaluate and log; every ``ckpt_interval`` frames: checkpoint.
 
     ``evaluate(frames) -> dict`` and ``checkpoint(frames)`` are the run's own callables;
@@ -194,18 +193,12 @@ class EvalCheckpointHook(TrainerHookBase):
             self.checkpoint(frames)
         return out or None
 
-    def state_dict(self) -> dict:
-        return {}
-
-    def load_state_dict(self, state_dict: dict) -> None:
-        return None
-
     def register(self, trainer: Trainer, name: str = "eval_checkpoint") -> None:
         self._trainer = trainer
         trainer.register_op("post_steps_log", self)
 
 
-class ProgressHook(TrainerHookBase):
+class ProgressHook(StatelessHook):
     """A tqdm bar: frames, frames/s and the last evaluation return."""
 
     def __init__(self, total: int, initial: int, eval_hook: EvalCheckpointHook) -> None:
@@ -226,12 +219,6 @@ class ProgressHook(TrainerHookBase):
 
     def close(self) -> None:
         self.bar.close()
-
-    def state_dict(self) -> dict:
-        return {}
-
-    def load_state_dict(self, state_dict: dict) -> None:
-        return None
 
     def register(self, trainer: Trainer, name: str = "progress") -> None:
         self._trainer = trainer

@@ -1,6 +1,7 @@
 """Tiny networks with fixed weights, so that loss targets and selections can be computed by hand."""
 
 import torch
+from tensordict import TensorDict
 from tensordict.nn import TensorDictModule
 from torch import nn
 from torchrl.modules import ValueOperator
@@ -44,3 +45,24 @@ def q_by_hand(s, a, heads=HEADS):
     """min_k (u_k . s + v_k a + b_k) for s [B, 2], a [B, 1] -> [B]."""
     qs = [s @ torch.tensor(u) + v * a[:, 0] + b for u, v, b in heads]
     return torch.stack(qs).min(0)[0]
+
+
+def batch():
+    """4 online rows (row 0 terminated, row 1 truncated) + 2 demo rows."""
+    nxt = torch.tensor([[0.0, 1.0], [1.0, -1.0], [2.0, 0.5], [-1.0, 0.0], [3.0, 3.0], [2.0, 4.0]])
+    n = nxt.shape[0]
+    return TensorDict(
+        {
+            "observation": torch.linspace(-1, 1, 2 * n).reshape(n, 2),
+            "action": torch.linspace(-0.5, 0.5, n).reshape(n, 1),
+            "is_demo": torch.tensor([[False]] * 4 + [[True]] * 2),
+            "next": {
+                "observation": nxt,
+                "reward": torch.arange(n, dtype=torch.float32).reshape(n, 1),
+                "done": torch.tensor([[True], [True], [False], [False], [False], [False]]),
+                "terminated": torch.tensor([[True], [False], [False], [False], [False], [False]]),
+                "truncated": torch.tensor([[False], [True], [False], [False], [False], [False]]),
+            },
+        },
+        [n],
+    )

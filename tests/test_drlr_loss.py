@@ -2,8 +2,7 @@
 
 import pytest
 import torch
-from fixed_nets import HEADS, Const, critic, q_by_hand
-from tensordict import TensorDict
+from fixed_nets import HEADS, Const, batch, critic, q_by_hand
 from tensordict.nn import TensorDictModule
 from torchrl.data import Bounded
 from torchrl.envs.utils import ExplorationType, set_exploration_type
@@ -25,27 +24,6 @@ def make(rule="drlr", heads=HEADS, **kw):
     loss = DRLRLoss(actor, [critic(*h) for h in heads], reference, rule=rule, **kw)
     loss.make_value_estimator(gamma=GAMMA)
     return loss
-
-
-def batch():
-    """4 online rows (row 0 terminated, row 1 truncated) + 2 demo rows."""
-    nxt = torch.tensor([[0.0, 1.0], [1.0, -1.0], [2.0, 0.5], [-1.0, 0.0], [3.0, 3.0], [2.0, 4.0]])
-    n = nxt.shape[0]
-    return TensorDict(
-        {
-            "observation": torch.linspace(-1, 1, 2 * n).reshape(n, 2),
-            "action": torch.linspace(-0.5, 0.5, n).reshape(n, 1),
-            "is_demo": torch.tensor([[False]] * 4 + [[True]] * 2),
-            "next": {
-                "observation": nxt,
-                "reward": torch.arange(n, dtype=torch.float32).reshape(n, 1),
-                "done": torch.tensor([[True], [True], [False], [False], [False], [False]]),
-                "terminated": torch.tensor([[True], [False], [False], [False], [False], [False]]),
-                "truncated": torch.tensor([[False], [True], [False], [False], [False], [False]]),
-            },
-        },
-        [n],
-    )
 
 
 def rl_sample(loss, td, seed):

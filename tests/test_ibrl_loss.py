@@ -3,7 +3,7 @@
 import pytest
 import torch
 import yaml
-from fixed_nets import HEADS, Const, critic, q_by_hand
+from fixed_nets import HEADS, Const, batch, critic, q_by_hand
 from tensordict import TensorDict
 from tensordict.nn import TensorDictModule
 from torch import nn
@@ -29,26 +29,6 @@ def make(rule="ibrl", heads=HEADS, **kw):
     )
     loss.make_value_estimator(gamma=GAMMA)
     return loss
-
-
-def batch():
-    nxt = torch.tensor([[0.0, 1.0], [1.0, -1.0], [2.0, 0.5], [-1.0, 0.0], [3.0, 3.0], [2.0, 4.0]])
-    n = nxt.shape[0]
-    return TensorDict(
-        {
-            "observation": torch.linspace(-1, 1, 2 * n).reshape(n, 2),
-            "action": torch.linspace(-0.5, 0.5, n).reshape(n, 1),
-            "is_demo": torch.tensor([[False]] * 4 + [[True]] * 2),
-            "next": {
-                "observation": nxt,
-                "reward": torch.arange(n, dtype=torch.float32).reshape(n, 1),
-                "done": torch.tensor([[True], [True], [False], [False], [False], [False]]),
-                "terminated": torch.tensor([[True], [False], [False], [False], [False], [False]]),
-                "truncated": torch.tensor([[False], [True], [False], [False], [False], [False]]),
-            },
-        },
-        [n],
-    )
 
 
 def expected(loss, td, rule):
