@@ -15,19 +15,24 @@ import torch
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 from torchrl.collectors import Collector
+from torchrl.envs import EnvBase
 
 from drlr import DrlrError
 from drlr.data import EPISODE_KEYS, write_minari
 from drlr.envs import PROJECT_EXPERTS, EnvFactory, make_env, resolve
 
 
-def make_expert(env_cfg: Mapping[str, Any], **expert_kwargs: Any) -> TensorDictModuleBase:
-    """The task's scripted expert, built against one instance of the env."""
+def make_expert(
+    env_cfg: Mapping[str, Any], env: EnvBase | None = None, **expert_kwargs: Any
+) -> TensorDictModuleBase:
+    """The task's scripted expert, built against ``env`` (or a temporary instance of it)."""
     name = env_cfg["name"]
     if name not in PROJECT_EXPERTS:
         raise DrlrError(
             f"no scripted expert for env={name}: experts exist for {', '.join(sorted(PROJECT_EXPERTS))}"
         )
+    if env is not None:
+        return resolve(PROJECT_EXPERTS[name])(env, **expert_kwargs)
     env = make_env(env_cfg)
     try:
         return resolve(PROJECT_EXPERTS[name])(env, **expert_kwargs)
@@ -93,13 +98,15 @@ def record_demos(
 ) -> tuple[Path, list[TensorDictBase]]:
     """Record ``n`` expert episodes of ``env_cfg`` into a Minari dataset at ``out``."""
     out = Path(out)
-    if out.exists() and any(out.iterdir()):
+    if out.exists() and (not out.is_dir() or any(out.iterdir())):
         raise DrlrError(f"{out} already exists; choose another out=<path> or remove it")
-    expert = make_expert(env_cfg, seed=seed, **expert_kwargs)
+    env = make_env(env_cfg)
+    try:
+        expert = make_expert(env_cfg, env, seed=seed, **expert_kwargs)
+        low, high = env.action_spec_unbatched.space.low, env.action_spec_unbatched.space.high
+    finally:
+        env.close()
     episodes = collect_episodes(env_cfg, expert, n, seed, max_frames)
-    spec_env = make_env(env_cfg)
-    low, high = spec_env.action_spec_unbatched.space.low, spec_env.action_spec_unbatched.space.high
-    spec_env.close()
     quality = expert_kwargs.get("quality", "expert")
     metadata = {
         "env": dict(env_cfg),
