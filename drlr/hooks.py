@@ -63,24 +63,34 @@ class ReplayHook(StatelessHook):
         trainer.register_module(name, self)
 
 
-def collection_metrics(
-    batch: TensorDictBase, replay_size: int, success_on_termination: bool = False
-) -> dict[str, Any]:
-    """Metrics of a collected batch (episodes that ended in it, acting diagnostics).
+def ended_success(
+    flat: TensorDictBase, done: torch.Tensor, success_on_termination: bool
+) -> torch.Tensor | None:
+    """Success flags of the episodes ending in a flat batch; None when the task has no success.
 
     Success comes from the env's ``success`` entry, else (``success_on_termination``) from
     ``terminated`` at the episode end.
     """
+    if ("next", "success") in flat.keys(True):
+        return flat["next", "success"].reshape(-1)[done]
+    if success_on_termination:
+        return flat["next", "terminated"].reshape(-1)[done]
+    return None
+
+
+def collection_metrics(
+    batch: TensorDictBase, replay_size: int, success_on_termination: bool = False
+) -> dict[str, Any]:
+    """Metrics of a collected batch (episodes that ended in it, acting diagnostics)."""
     flat = batch.reshape(-1)
     out: dict[str, Any] = {"replay/size": replay_size}
     done = flat["next", "done"].reshape(-1)
     if done.any():
         out["train/episode_return"] = flat["next", "episode_reward"].reshape(-1)[done].mean()
         out["train/episode_length"] = flat["next", "step_count"].reshape(-1)[done].float().mean()
-        if ("next", "success") in flat.keys(True):
-            out["train/success"] = flat["next", "success"].reshape(-1)[done].float().mean()
-        elif success_on_termination:
-            out["train/success"] = flat["next", "terminated"].reshape(-1)[done].float().mean()
+        success = ended_success(flat, done, success_on_termination)
+        if success is not None:
+            out["train/success"] = success.float().mean()
     for key, name in ACTING_KEYS.items():
         if key in flat.keys():
             out[name] = flat[key].float().mean()
@@ -113,11 +123,9 @@ class CollectionLogHook(TrainerHookBase):
         flat = batch.reshape(-1)
         done = flat["next", "done"].reshape(-1)
         self.episodes += int(done.sum())
-        if ("next", "success") in flat.keys(True):
-            self.successes += int(flat["next", "success"].reshape(-1)[done].sum())
-            self.has_success = True
-        elif self.success_on_termination:
-            self.successes += int(flat["next", "terminated"].reshape(-1)[done].sum())
+        success = ended_success(flat, done, self.success_on_termination)
+        if success is not None:
+            self.successes += int(success.sum())
             self.has_success = True
 
     def state_dict(self) -> dict:
