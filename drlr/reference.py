@@ -13,6 +13,7 @@ the demos with a one-line :class:`~drlr.DrlrError`.
 
 from __future__ import annotations
 
+import math
 import os
 import tempfile
 from collections.abc import Mapping
@@ -50,7 +51,79 @@ def _check(
             f"demos have obs {demos['observation'].shape[-1]} / action {demos['action'].shape[-1]}, the env "
             f"{obs_dim} / {action_spec.shape[-1]}: use demos recorded on this task"
         )
+    n_val, n_ep = int(ref_cfg.get("val_episodes", 0)), int(episode_ids(demos).max()) + 1
+    if n_val and n_val >= n_ep:
+        raise DrlrError(
+            f"ref.val_episodes={n_val} leaves no training episode of the {n_ep} demo episodes: "
+            f"use at most {n_ep - 1} (0 = no validation split)"
+        )
     return kind
+
+
+# ------------------------------------------------------------------------ demo episodes, split
+
+
+def episode_ids(demos: TensorDictBase) -> torch.Tensor:
+    """The episode index of every demo transition (the ``episode`` column, else counted at ``done``)."""
+    if "episode" in demos.keys():
+        ids = demos["episode"].reshape(-1).long()
+        return torch.unique(ids, return_inverse=True)[1]
+    done = demos["next", "done"].reshape(-1).long()
+    return torch.cat([done.new_zeros(1), done.cumsum(0)[:-1]])
+
+
+def split_episodes(
+    demos: TensorDictBase, n_val: int, member: int, gen: torch.Generator
+) -> tuple[TensorDictBase, TensorDictBase | None]:
+    """Hold out ``n_val`` whole demo episodes for validation (ensemble members rotate through them)."""
+    if not n_val:
+        return demos, None
+    ids = episode_ids(demos)
+    n_ep = int(ids.max()) + 1
+    order = torch.randperm(n_ep, generator=gen)
+    held = order[torch.arange(member * n_val, (member + 1) * n_val) % n_ep]
+    is_val = torch.isin(ids, held)
+    return demos[~is_val], demos[is_val]
+
+
+# ----------------------------------------------------------------------------- BC objective
+
+
+class BestSnapshot:
+    """Early stopping: remembers the weights at the step of the lowest validation loss."""
+
+    def __init__(self) -> None:
+        self.step, self.loss, self.state = 0, math.inf, None
+        self.history: list[tuple[int, float]] = []
+
+    def offer(self, step: int, loss: float, module: nn.Module) -> None:
+        self.history.append((step, loss))
+        if loss < self.loss:
+            self.step, self.loss = step, loss
+            self.state = {k: v.detach().clone() for k, v in module.state_dict().items()}
+
+    def restore(self, module: nn.Module) -> None:
+        if self.state is not None:
+            module.load_state_dict(self.state)
+
+
+def action_weights(actions: torch.Tensor, normalize: bool) -> torch.Tensor:
+    """Per-dimension weights of the BC error: 1 / Var(a) (MSE on standardised actions) or 1."""
+    if not normalize or actions.shape[0] < 2:
+        return torch.ones(actions.shape[-1])
+    return 1.0 / actions.var(0).clamp_min(1e-4)
+
+
+def bc_loss(net: nn.Module, obs: torch.Tensor, act: torch.Tensor, weights: torch.Tensor):
+    """The paper's L_BC = E_D ||mu(s) - a||^2, optionally weighted per action dimension."""
+    return ((net(obs) - act).pow(2) * weights).sum(-1).mean()
+
+
+def _optimizer(params, ref_cfg: Mapping[str, Any]) -> torch.optim.Optimizer:
+    lr, wd = ref_cfg.get("lr", 3e-4), float(ref_cfg.get("weight_decay", 0.0))
+    return (
+        torch.optim.AdamW(params, lr=lr, weight_decay=wd) if wd else torch.optim.Adam(params, lr=lr)
+    )
 
 
 def _minibatches(n: int, batch_size: int, steps: int, generator: torch.Generator):
@@ -58,21 +131,45 @@ def _minibatches(n: int, batch_size: int, steps: int, generator: torch.Generator
         yield torch.randint(n, (min(batch_size, n),), generator=generator)
 
 
-def _train_bc(
-    actor: Actor, demos: TensorDictBase, ref_cfg: Mapping[str, Any], gen: torch.Generator
-) -> None:
-    opt = torch.optim.Adam(actor.parameters(), lr=ref_cfg.get("lr", 3e-4))
-    obs, act = demos["observation"], demos["action"]
-    for idx in _minibatches(
-        obs.shape[0], ref_cfg.get("batch_size", 256), ref_cfg.get("steps", 2000), gen
-    ):
-        loss = (actor.module(obs[idx]) - act[idx]).pow(2).sum(-1).mean()
+def _noisy(obs: torch.Tensor, std: torch.Tensor, noise: float, gen: torch.Generator):
+    """Input noise in units of the demo std (states near the demos keep the demo's action)."""
+    if not noise:
+        return obs
+    return obs + noise * std * torch.randn(obs.shape, generator=gen)
+
+
+def fit_bc(
+    net: nn.Module,
+    train: TensorDictBase,
+    val: TensorDictBase | None,
+    ref_cfg: Mapping[str, Any],
+    gen: torch.Generator,
+) -> BestSnapshot:
+    """Minimise L_BC on ``train``; with ``val``, keep the weights of the best validation step."""
+    opt = _optimizer(net.parameters(), ref_cfg)
+    obs, act = train["observation"], train["action"]
+    weights = action_weights(act, bool(ref_cfg.get("normalize_actions", False)))
+    std, noise = (
+        obs.std(0) if obs.shape[0] > 1 else torch.ones(obs.shape[-1]),
+        float(ref_cfg.get("input_noise", 0.0)),
+    )
+    every, best = int(ref_cfg.get("val_interval", 100)), BestSnapshot()
+    steps = int(ref_cfg.get("steps", 2000))
+    for i, idx in enumerate(_minibatches(obs.shape[0], ref_cfg.get("batch_size", 256), steps, gen)):
+        loss = bc_loss(net, _noisy(obs[idx], std, noise, gen), act[idx], weights)
         opt.zero_grad(set_to_none=True)
         loss.backward()
         opt.step()
+        if val is not None and ((i + 1) % every == 0 or i + 1 == steps):
+            with torch.no_grad():
+                best.offer(
+                    i + 1, float(bc_loss(net, val["observation"], val["action"], weights)), net
+                )
+    best.restore(net)
+    return best
 
 
-def _train_td3bc(actor, demos, obs_dim, action_spec, ref_cfg, gen) -> None:
+def _fit_td3bc(actor, demos, obs_dim, action_spec, ref_cfg, gen) -> None:
     critic = make_critic(obs_dim, action_spec.shape[-1], net_config(ref_cfg.get("critic_net")))
     loss = TD3BCLoss(
         actor,
@@ -85,10 +182,9 @@ def _train_td3bc(actor, demos, obs_dim, action_spec, ref_cfg, gen) -> None:
     )
     loss.make_value_estimator(ValueEstimators.TD0, gamma=ref_cfg.get("gamma", 0.99))
     updater = SoftUpdate(loss, tau=ref_cfg.get("tau", 0.005))
-    lr = ref_cfg.get("lr", 3e-4)
-    opt_q = torch.optim.Adam(list(loss.qvalue_network_params.flatten_keys().values()), lr=lr)
-    opt_pi = torch.optim.Adam(list(loss.actor_network_params.flatten_keys().values()), lr=lr)
-    data = demos.select("observation", "action", "next").exclude("is_demo")
+    opt_q = _optimizer(list(loss.qvalue_network_params.flatten_keys().values()), ref_cfg)
+    opt_pi = _optimizer(list(loss.actor_network_params.flatten_keys().values()), ref_cfg)
+    data = demos.select("observation", "action", "next")
     every = ref_cfg.get("actor_update_interval", 2)
     steps = ref_cfg.get("steps", 2000)
     for i, idx in enumerate(
@@ -105,6 +201,9 @@ def _train_td3bc(actor, demos, obs_dim, action_spec, ref_cfg, gen) -> None:
             pi_loss.backward()
             opt_pi.step()
             updater.step()
+
+
+# ------------------------------------------------------------------------------- the network
 
 
 class Standardize(nn.Module):
@@ -125,11 +224,38 @@ class Standardize(nn.Module):
         return (x - self.mean) / self.std
 
 
-def build_reference(ref_cfg: Mapping[str, Any], obs_dim: int, action_spec: Bounded) -> Actor:
-    """An untrained reference network of the configured shape, its input standardised."""
+class EnsembleMean(nn.Module):
+    """mu(s) = mean_k mu_k(s) over independently trained members (each in the action box)."""
+
+    def __init__(self, members: list[nn.Module]) -> None:
+        super().__init__()
+        self.members = nn.ModuleList(members)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return torch.stack([m(x) for m in self.members], 0).mean(0)
+
+
+def _member(ref_cfg: Mapping[str, Any], obs_dim: int, action_spec: Bounded) -> Actor:
     actor = make_deterministic_actor(obs_dim, action_spec, net_config(ref_cfg.get("net")))
     actor.module = nn.Sequential(Standardize(obs_dim), actor.module)
     return actor
+
+
+def build_reference(ref_cfg: Mapping[str, Any], obs_dim: int, action_spec: Bounded) -> Actor:
+    """An untrained reference network of the configured shape (``ensemble`` members), input standardised."""
+    k = int(ref_cfg.get("ensemble", 1))
+    if k < 1:
+        raise DrlrError(f"ref.ensemble={k}: use 1 (one network) or more members")
+    if k == 1:
+        return _member(ref_cfg, obs_dim, action_spec)
+    nets = [_member(ref_cfg, obs_dim, action_spec).module for _ in range(k)]
+    return Actor(EnsembleMean(nets), in_keys=["observation"], spec=action_spec)
+
+
+def members(actor: Actor) -> list[nn.Module]:
+    """The member networks of a reference (one, or the ensemble's)."""
+    net = actor.module
+    return list(net.members) if isinstance(net, EnsembleMean) else [net]
 
 
 def freeze(module: Actor) -> Actor:
@@ -145,17 +271,29 @@ def train_reference(
     action_spec: Bounded,
     seed: int = 0,
 ) -> Actor:
-    """Train mu on the demo transitions (``ref_cfg["kind"]``: bc | td3bc); return it frozen."""
+    """Train mu on the demo transitions (``ref_cfg["kind"]``: bc | td3bc); return it frozen.
+
+    Each ensemble member gets its own initialisation, minibatches and (with ``val_episodes``) its
+    own held-out episodes; :attr:`Actor.fit_report` lists each member's chosen step.
+    """
     kind = _check(ref_cfg, demos, obs_dim, action_spec)
     torch.manual_seed(seed)
     gen = torch.Generator().manual_seed(seed)
     actor = build_reference(ref_cfg, obs_dim, action_spec)
     demos = demos.detach()
-    actor.module[0].fit(demos["observation"])
-    if kind == "bc":
-        _train_bc(actor, demos, ref_cfg, gen)
-    else:
-        _train_td3bc(actor, demos, obs_dim, action_spec, ref_cfg, gen)
+    n_val, report = int(ref_cfg.get("val_episodes", 0)), []
+    for k, net in enumerate(members(actor)):
+        train, val = split_episodes(demos, n_val, k, gen)
+        if ref_cfg.get("normalize_obs", True):
+            net[0].fit(train["observation"])
+        if kind == "bc":
+            best = fit_bc(net, train, val, ref_cfg, gen)
+            report.append({"step": best.step, "val_loss": best.loss} if val is not None else {})
+        else:
+            member = Actor(net, in_keys=["observation"], spec=action_spec)
+            _fit_td3bc(member, train, obs_dim, action_spec, ref_cfg, gen)
+            report.append({})
+    actor.fit_report = report
     return freeze(actor)
 
 

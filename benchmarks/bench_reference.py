@@ -1,0 +1,92 @@
+"""Reference policy robustness: train mu for several seeds and evaluate it alone on the task.
+
+A reference must not depend on luck: DRLR and IBRL act with it from the first step. For each
+variant (a name and ``ref.*`` overrides) and seed this trains the reference the way ``drlr train``
+does (``drlr.reference.train_reference`` on the task's shipped demos) and evaluates it alone,
+deterministically, with ``drlr.evaluation.evaluate``: bucket loading over 20 episodes in the sand
+setting, open drawer over 10 episodes. Run::
+
+    python benchmarks/bench_reference.py --env bucket_loading --seeds 0 10 11 12
+    python benchmarks/bench_reference.py --variant ens1 ref.ensemble=1 --variant td3bc ref=td3bc
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import torch
+
+from drlr.config import compose
+from drlr.data import load_demos
+from drlr.envs import make_env
+from drlr.reference import train_reference
+from drlr.reference_eval import reference_metrics
+from drlr.trainer import plain, shipped_demos
+
+EPISODES = {"bucket_loading": 20, "open_drawer": 10}
+ENV_OVERRIDES = {"bucket_loading": ["env.setting=sand"]}
+
+
+def measure(env_name: str, overrides: list[str], seed: int, episodes: int, demos_path) -> dict:
+    """Train one reference (seed) and evaluate it alone on a seeded eval env (seed + 10,000, as a run)."""
+    cfg = compose([f"env={env_name}", *ENV_OVERRIDES.get(env_name, []), *overrides])
+    env = make_env(plain(cfg.env), seed=seed + 10_000)
+    obs_dim, spec = env.observation_spec["observation"].shape[-1], env.action_spec_unbatched
+    demos = load_demos(demos_path or shipped_demos(env_name), (obs_dim,), tuple(spec.shape))
+    t0 = time.perf_counter()
+    mu = train_reference(plain(cfg.ref), demos, obs_dim, spec, seed=seed)
+    train_s = time.perf_counter() - t0
+    try:
+        metrics = reference_metrics(
+            mu, env, episodes, bool(cfg.env.get("success_on_termination", False))
+        )
+    finally:
+        env.close()
+    return {**metrics, "train_s": train_s, "fit": getattr(mu, "fit_report", [])}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--env", default="bucket_loading", choices=sorted(EPISODES))
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 10, 11, 12])
+    parser.add_argument("--episodes", type=int, default=None, help="default: 20 bucket, 10 drawer")
+    parser.add_argument("--demos", default=None, help="demo dataset; default: the shipped demos")
+    parser.add_argument(
+        "--variant",
+        nargs="+",
+        action="append",
+        metavar=("NAME", "OVERRIDE"),
+        help="a named set of config overrides (ref=td3bc ref.ensemble=1 ...); repeatable",
+    )
+    args = parser.parse_args()
+    torch.set_num_threads(1)
+    episodes = args.episodes or EPISODES[args.env]
+    variants = args.variant or [["default"]]
+    print(f"{args.env}: reference alone, {episodes} eval episodes per seed", flush=True)
+    for name, *overrides in variants:
+        rates = []
+        for seed in args.seeds:
+            m = measure(args.env, overrides, seed, episodes, args.demos)
+            rates.append(m.get("ref/success", float("nan")))
+            extra = "  ".join(
+                f"{k[4:]} {v:.3f}"
+                for k, v in m.items()
+                if k.startswith("ref/") and k != "ref/success"
+            )
+            steps = [f.get("step") for f in m["fit"] if f]
+            chosen = f"  chosen steps {steps}" if steps else ""
+            print(
+                f"{name:14s} seed {seed:3d}: success {rates[-1]:.2f}  {extra}  "
+                f"(trained in {m['train_s']:.1f}s){chosen}",
+                flush=True,
+            )
+        print(
+            f"{name:14s} min success {min(rates):.2f}, mean {sum(rates) / len(rates):.2f} "
+            f"over seeds {args.seeds}  [{' '.join(overrides)}]",
+            flush=True,
+        )
+
+
+if __name__ == "__main__":
+    main()
