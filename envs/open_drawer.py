@@ -4,7 +4,9 @@ The paper's high-dimensional task (Shen & Sloth, Section "Experiments", open dra
 Panda opens the top drawer of a cabinet. Interface of the original (REFERENCE.md section 2):
 
 - 60 Hz control (10 MuJoCo substeps of 1/600 s), 500-step episodes; the env truncates itself at
-  500 steps and terminates (``success``) when the drawer opens past 0.39 m.
+  500 steps. ``success_rule`` decides what opening the drawer past 0.39 m does: ``"absorbing"``
+  (default) keeps the episode running, so that holding the drawer open keeps paying and success is
+  the return's optimum; ``"terminate"`` ends the episode (``terminated``), the original's rule.
 - action (9, Bounded [-1, 1]): joint position targets accumulate,
   ``targets += speed_scale * dt * action * 7.5`` clamped to the joint limits (speed_scale 1 for the
   arm, 0.1 for the fingers); targets are reset to the measured joints only at reset.
@@ -15,7 +17,9 @@ Panda opens the top drawer of a cabinet. Interface of the original (REFERENCE.md
   targets = q, drawer closed.
 - reward: :mod:`drlr.envs.open_drawer_reward` (dense: the original; sparse: distance gain 0).
 
-Extra entries written at every reset and step (all ``[*B, k]``): ``success`` (bool),
+Extra entries written at every reset and step (all ``[*B, k]``): ``success`` (bool, sticky: the
+drawer has been past 0.39 m at some step of this episode; under either rule its value at the
+episode's last step is the episode's outcome),
 ``drawer_opening`` (m), the weighted reward terms ``reward_dist, reward_rot, reward_around,
 reward_open, reward_finger, reward_action, reward_bonus`` and ``bad_style`` (1.0 where the reward
 was replaced by -1), and for the scripted expert ``joint_pos`` (9, rad / m), ``joint_target``
@@ -45,13 +49,21 @@ SPEED_SCALES = np.array([1.0] * 7 + [0.1] * 2)
 DOF_VEL_SCALE = 0.1
 OBS_CLIP = 5.0
 OBS_DIM, ACT_DIM = 23, 9
+SUCCESS_RULES = ("absorbing", "terminate")
 
 # Keys of the env config that the project's env factory consumes itself (never task kwargs).
 _FACTORY_KEYS = frozenset(
     {"name", "max_episode_steps", "num_envs", "success_on_termination", "task_metrics"}
     | {"task_defaults"}
 )
-_TASK_KEYS = ("reward", "reset_noise", "render_width", "render_height", "render_geoms")
+_TASK_KEYS = (
+    "reward",
+    "success_rule",
+    "reset_noise",
+    "render_width",
+    "render_height",
+    "render_geoms",
+)
 # Geom groups drawn by render(): the Franka's visual meshes (group 0, ~134k triangles) or its
 # collision meshes and pads (group 3, ~2.4k triangles, about twice the frame rate on llvmpipe).
 _RENDER_GROUPS = {"visual": (1, 1, 1, 0, 0, 0), "collision": (0, 1, 1, 1, 0, 0)}
@@ -65,6 +77,8 @@ class OpenDrawerEnv(EnvBase):
         seed: seed of the reset noise (each simulation gets its own stream).
         device: torch device of the tensordicts.
         reward: ``"dense"`` (the original) or ``"sparse"`` (the paper: distance gain 0).
+        success_rule: ``"absorbing"`` (the drawer past 0.39 m does not end the episode) or
+            ``"terminate"`` (it terminates the episode, as in IsaacGymEnvs).
         reset_noise: width of the uniform joint noise at reset (0.25: +-0.125 rad per joint).
         render_width, render_height: size of :meth:`render` frames.
         render_geoms: ``"visual"`` (the robot's visual meshes) or ``"collision"`` (its collision
@@ -86,15 +100,18 @@ class OpenDrawerEnv(EnvBase):
         seed: int = 0,
         device: str | torch.device = "cpu",
         reward: str = "dense",
+        success_rule: str = "absorbing",
         reset_noise: float = 0.25,
         render_width: int = 84,
         render_height: int = 84,
         render_geoms: str = "visual",
     ) -> None:
         _check_args(num_envs, reward, reset_noise, render_width, render_height, render_geoms)
+        _check_rule(success_rule)
         batch = torch.Size([]) if num_envs == 1 else torch.Size([num_envs])
         super().__init__(device=device, batch_size=batch)
         self.num_envs, self.reward_type, self.reset_noise = int(num_envs), reward, reset_noise
+        self.success_rule = success_rule
         self.scales = RewardScales(dist=0.0) if reward == "sparse" else RewardScales()
         self.render_size = (int(render_width), int(render_height))
         self._scene_option = mujoco.MjvOption()
@@ -104,6 +121,7 @@ class OpenDrawerEnv(EnvBase):
         self._index_model()
         self._targets = np.zeros((self.num_envs, ACT_DIM))
         self._steps = np.zeros(self.num_envs, dtype=np.int64)
+        self._succeeded = np.zeros(self.num_envs, dtype=bool)  # sticky per-episode success
         self._renderer: mujoco.Renderer | None = None
         self._make_specs()
         self.set_seed(seed)
@@ -155,6 +173,7 @@ class OpenDrawerEnv(EnvBase):
         d.ctrl[:] = q
         self._targets[i] = q
         self._steps[i] = 0
+        self._succeeded[i] = False
         mujoco.mj_forward(m, d)
 
     def _gather(self) -> dict[str, np.ndarray]:
@@ -201,7 +220,7 @@ class OpenDrawerEnv(EnvBase):
         state = self._gather()
         zeros = {k: np.zeros(self.num_envs) for k in TERM_KEYS}
         false = np.zeros(self.num_envs, bool)
-        return self._output(state, zeros, None, false, false)
+        return self._output(state, zeros, None, false, false, self._succeeded.copy())
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
         action = tensordict.get("action").reshape(self.num_envs, ACT_DIM).cpu().numpy()
@@ -212,14 +231,19 @@ class OpenDrawerEnv(EnvBase):
             d.ctrl[:] = target
             mujoco.mj_step(self.model, d, nstep=SUBSTEPS)
         self._steps += 1
-        return self._evaluate(action)
+        return self._evaluate(action, commit=True)
 
-    def _evaluate(self, action: np.ndarray) -> TensorDictBase:
+    def _evaluate(self, action: np.ndarray, commit: bool = False) -> TensorDictBase:
+        """Outputs of the current states; ``commit`` records this step's success (sticky)."""
         state = self._gather()
         terms = reward_terms(state, action, self.scales)
-        terminated = state["drawer_pos"] > SUCCESS_OPENING
+        opened = state["drawer_pos"] > SUCCESS_OPENING
+        success = self._succeeded | opened
+        if commit:
+            self._succeeded = success
+        terminated = opened if self.success_rule == "terminate" else np.zeros_like(opened)
         truncated = self._steps >= HORIZON
-        return self._output(state, terms, total_reward(terms), terminated, truncated)
+        return self._output(state, terms, total_reward(terms), terminated, truncated, success)
 
     # ----------------------------------------------------------------------------- hand-set states
     def set_state(self, qpos, drawer_pos: float = 0.0, qvel=None, index: int = 0) -> None:
@@ -242,7 +266,7 @@ class OpenDrawerEnv(EnvBase):
         act = np.zeros((self.num_envs, ACT_DIM)) if action is None else np.asarray(action)
         return self._evaluate(np.clip(act.reshape(self.num_envs, ACT_DIM), -1.0, 1.0))
 
-    def _output(self, state, terms, reward, terminated, truncated) -> TensorDictBase:
+    def _output(self, state, terms, reward, terminated, truncated, success) -> TensorDictBase:
         floats = {
             "observation": self.observation(state),
             "joint_pos": state["q"],
@@ -254,7 +278,7 @@ class OpenDrawerEnv(EnvBase):
         if reward is not None:
             floats["reward"] = reward[:, None]
         flags = {"terminated": terminated, "truncated": truncated, "done": terminated | truncated}
-        flags["success"] = terminated
+        flags["success"] = success
         td = self._split(floats, torch.float32)  # one conversion per dtype, then views
         td.update(self._split({k: v[:, None] for k, v in flags.items()}, torch.bool))
         td["episode_step"] = torch.tensor(self._steps).reshape(*self.batch_size, 1).to(self.device)
@@ -313,11 +337,19 @@ def _check_args(num_envs, reward, reset_noise, width, height, geoms) -> None:
         raise DrlrError(f"render_geoms must be 'visual' or 'collision', got {geoms!r}")
 
 
+def _check_rule(success_rule) -> None:
+    if success_rule not in SUCCESS_RULES:
+        raise DrlrError(
+            f"open_drawer success_rule must be 'absorbing' or 'terminate', got {success_rule!r}"
+        )
+
+
 def make_open_drawer_env(num_envs: int = 1, seed: int = 0, device: str = "cpu", **task_kwargs):
     """The project factory entry point (``drlr.envs.open_drawer:make_open_drawer_env``).
 
     ``task_kwargs`` are the keys of ``configs/env/open_drawer.yaml`` other than the factory's own:
-    ``reward``, ``reset_noise``, ``render_width``, ``render_height``. Factory keys that reach this
+    ``reward``, ``success_rule``, ``reset_noise``, ``render_width``, ``render_height``,
+    ``render_geoms``. Factory keys that reach this
     function are ignored; any other key is an error.
     """
     kwargs = {k: v for k, v in task_kwargs.items() if k not in _FACTORY_KEYS}

@@ -11,7 +11,9 @@ collector workers. Phases, for the tool centre point (TCP, between the finger pa
    (left finger up), until the TCP is within 1 cm of the handle's line and 0.1 rad of that pose;
 3. approach: slide along -x onto the handle;
 4. close: at the handle, close the fingers;
-5. pull: with the fingers closed on the handle, move +x, at most 0.04 m per step.
+5. pull: with the fingers closed on the handle, move +x, at most 0.04 m per step, until the
+   drawer is open ``max_opening`` (default: its 0.4 m end stop); then hold it there, fingers closed
+   (under the default absorbing success rule the episode goes on, and the open drawer keeps paying).
 
 Each step turns the Cartesian goal into a joint goal with one damped-least-squares step (with a
 null-space pull to the default posture) and the action into the accumulated joint targets:
@@ -70,13 +72,15 @@ class OpenDrawerExpert(TensorDictModuleBase):
         seed: seed of the noise and of the random actions.
         quality: ``"expert"``, ``"noisy"`` or ``"mixed50"``.
         mixed_block: length (steps) of the alternating random / expert blocks of mixed50.
+        max_opening: drawer opening (m) at which the pull stops and the expert holds the drawer;
+            ``None`` pulls against the drawer's end stop (0.4 m), the full opening.
 
     Example:
         >>> from drlr.envs.open_drawer import OpenDrawerEnv
         >>> env = OpenDrawerEnv(seed=0)
         >>> expert = OpenDrawerExpert(env)
         >>> td = env.rollout(500, expert)
-        >>> bool(td["next", "success"].any())
+        >>> bool(td["next", "success"][-1])
         True
     """
 
@@ -90,6 +94,7 @@ class OpenDrawerExpert(TensorDictModuleBase):
         seed: int = 0,
         quality: str = "expert",
         mixed_block: int = 1,
+        max_opening: float | None = None,
     ) -> None:
         super().__init__()
         if quality not in QUALITIES:
@@ -101,6 +106,7 @@ class OpenDrawerExpert(TensorDictModuleBase):
         if int(mixed_block) < 1:
             raise DrlrError(f"mixed_block must be >= 1, got {mixed_block}")
         self.noise, self.quality, self.mixed_block = float(noise), quality, int(mixed_block)
+        self.max_opening = None if max_opening is None else float(max_opening)
         self.seed = int(seed)
         self.rng = np.random.default_rng(self.seed)
         self._build_kinematics()
@@ -113,6 +119,8 @@ class OpenDrawerExpert(TensorDictModuleBase):
         self._qadr = np.array([m.jnt_qposadr[j] for j in joints])
         self._dadr = np.array([m.jnt_dofadr[j] for j in joints])
         self._tcp = m.site(om.TCP_SITE).id
+        mujoco.mj_kinematics(m, self.data)  # drawer closed: its grasp point's x is the zero opening
+        self._closed_x = float(self.data.site_xpos[m.site(om.DRAWER_GRASP_SITE).id][0])
 
     def __getstate__(self) -> dict:
         state = self.__dict__.copy()
@@ -162,13 +170,21 @@ class OpenDrawerExpert(TensorDictModuleBase):
         aligned = lateral < ALIGN_POS_TOL and _rot_angle(rot) < ALIGN_ROT_TOL
         width = float(fingers.mean())
         at_handle = aligned and abs(rel[0]) < AT_HANDLE_TOL
-        if at_handle and MISSED_MAX < width < HOLDING_MAX:  # pull
-            return tcp + np.array([MAX_CART_STEP, 0.0, 0.0]) - np.r_[0.0, rel[1:]], FINGER_CLOSED
+        if at_handle and MISSED_MAX < width < HOLDING_MAX:  # pull, or hold at max_opening
+            return self._pull_goal(tcp, rel, handle), FINGER_CLOSED
         if at_handle and width >= HOLDING_MAX:
             return handle, FINGER_CLOSED  # close
         if aligned and rel[0] > 0:  # approach along -x
             return handle - np.array([APPROACH_OVERSHOOT, 0.0, 0.0]), FINGER_OPEN
         return handle + np.array([PREGRASP_DIST, 0.0, 0.0]), FINGER_OPEN  # pre-grasp and align
+
+    def _pull_goal(self, tcp, rel, handle) -> np.ndarray:
+        """+x along the handle's line; with ``max_opening`` set, the handle at that opening."""
+        on_line = tcp - np.r_[0.0, rel[1:]]
+        if self.max_opening is None:
+            return on_line + np.array([MAX_CART_STEP, 0.0, 0.0])
+        excess = handle[0] - HANDLE_FROM_GRASP[0] - self._closed_x - self.max_opening
+        return on_line + np.array([np.clip(-excess, -MAX_CART_STEP, MAX_CART_STEP), 0.0, 0.0])
 
     # ----------------------------------------------------------------------------- kinematics
     def _tcp_pose(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -216,27 +232,29 @@ def evaluate_expert(
     noise: float = 0.0,
     quality: str = "expert",
     reward: str = "dense",
+    success_rule: str = "absorbing",
 ) -> dict:
     """Run the expert for ``episodes`` seeded resets (one env, seed ``seed``) and summarise.
 
     Returns ``success_rate`` (fraction of episodes that opened the drawer past 0.39 m),
-    ``mean_steps_to_success`` (over the successful episodes; nan if none), ``mean_return``
-    (undiscounted, over all episodes), ``mean_final_opening`` (m) and ``episodes``.
+    ``mean_steps_to_success`` (steps until the drawer first passed 0.39 m, over the successful
+    episodes; nan if none), ``mean_return`` (undiscounted, over all episodes),
+    ``mean_final_opening`` (m) and ``episodes``.
     """
     from drlr.envs.open_drawer import OpenDrawerEnv
 
     if int(episodes) < 1:
         raise DrlrError(f"episodes must be >= 1, got {episodes}")
-    env = OpenDrawerEnv(num_envs=1, seed=seed, reward=reward)
+    env = OpenDrawerEnv(num_envs=1, seed=seed, reward=reward, success_rule=success_rule)
     expert = OpenDrawerExpert(env, noise=noise, seed=seed, quality=quality)
     successes, steps, returns, openings = [], [], [], []
     try:
         for _ in range(int(episodes)):
             traj = env.rollout(500, expert, break_when_any_done=True)
-            success = bool(traj["next", "success"].any())
-            successes.append(success)
-            if success:
-                steps.append(traj.shape[-1])
+            success = traj["next", "success"].reshape(-1)
+            successes.append(bool(success[-1]))
+            if success[-1]:
+                steps.append(int(success.float().argmax()) + 1)
             returns.append(float(traj["next", "reward"].sum()))
             openings.append(float(traj["next", "drawer_opening"][-1]))
     finally:

@@ -226,15 +226,33 @@ def test_actions_accumulate_into_clamped_targets(env):
     assert not torch.allclose(td2["joint_pos"], td["joint_pos"])  # the drives move towards them
 
 
-def test_success_terminates_and_time_out_truncates(env):
+def test_success_is_sticky_and_absorbing_by_default(env):
+    """Drawer past 0.39 m: success, the episode goes on; success stays set until the next reset."""
     env.reset()
     env.set_state(om.DEFAULT_QPOS, drawer_pos=0.395)
     td = env.step(env.state_tensordict().set("action", torch.zeros(9)))["next"]
-    assert td["success"].item() and td["terminated"].item() and not td["truncated"].item()
+    assert td["success"].item() and not td["terminated"].item() and not td["done"].item()
+    env.set_state(om.DEFAULT_QPOS, drawer_pos=0.1)  # closed again within the same episode
+    td = env.step(td.set("action", torch.zeros(9)))["next"]
+    assert td["success"].item() and td["drawer_opening"].item() < 0.2
+    assert not env.reset()["success"].item()
     traj = env.rollout(600, break_when_any_done=True)  # random actions, drawer closed
     assert traj.shape[-1] == 500
     assert traj["next", "truncated"][-1].item() and not traj["next", "terminated"].any()
-    assert not traj["next", "done"][:-1].any()
+    assert not traj["next", "done"][:-1].any() and not traj["next", "success"].any()
+
+
+def test_terminate_rule_ends_the_episode_at_success():
+    e = OpenDrawerEnv(seed=0, success_rule="terminate")
+    e.reset()
+    e.set_state(om.DEFAULT_QPOS, drawer_pos=0.395)
+    td = e.step(e.state_tensordict().set("action", torch.zeros(9)))["next"]
+    assert td["success"].item() and td["terminated"].item() and not td["truncated"].item()
+    e.set_state(om.DEFAULT_QPOS, drawer_pos=0.38)
+    assert not e.state_tensordict()["terminated"].item()
+    e.close()
+    with pytest.raises(DrlrError, match="success_rule"):
+        make_open_drawer_env(success_rule="bonus")
 
 
 def test_render_frames(env):

@@ -3,7 +3,9 @@
 name: open_drawer              # project task (drlr.envs.open_drawer:make_open_drawer_env)
 max_episode_steps: null        # the env truncates itself after 500 steps (the original's episode)
 num_envs: 1                    # MuJoCo simulations batched in one env (per collector worker)
-success_on_termination: true   # termination = drawer opened past 0.39 m = success
+success_on_termination: false  # success is the env's `success` entry (drawer past 0.39 m this episode)
+success_rule: absorbing        # absorbing: success does not end the episode (500 steps, the open
+                               #   drawer keeps paying); terminate: success ends it (IsaacGymEnvs)
 task_metrics: [drawer_opening] # per-step entries logged as task metrics (metres)
 reward: dense                  # dense: the original's reward; sparse: distance gain 2.0 -> 0 (paper)
 reset_noise: 0.25              # width of the uniform joint noise at reset (+-0.125 rad per joint)
