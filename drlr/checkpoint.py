@@ -6,12 +6,18 @@ state such as the entropy temperature, counters, RNG states, the logger's run id
 written under a temporary name and renamed when complete; the file ``latest`` (replaced atomically) names the newest complete one.
 A run killed at any moment, even with SIGKILL, therefore resumes from its last complete
 checkpoint and loses at most the work done since then. Older checkpoints beyond ``keep`` are removed.
+
+Every file of a checkpoint holds tensors and plain Python values only (the NumPy RNG state is
+stored as a tensor), so :func:`load_state` opens it with PyTorch's restricted unpickler
+(:func:`drlr.safe_io.load_pt`): a crafted file is refused before any of it runs.
+:func:`convert_run` rewrites the checkpoints of a run you trust that were written in another form.
 """
 
 from __future__ import annotations
 
 import os
 import random
+import re
 import shutil
 from collections.abc import Callable
 from pathlib import Path
@@ -21,8 +27,11 @@ import numpy as np
 import torch
 
 from drlr import DrlrError
+from drlr.data import verify_replay
+from drlr.safe_io import is_safe_pt, load_pt
 
 LATEST = "latest"
+_CKPT_NAME = re.compile(r"^ckpt-\d+$")
 
 
 def _write_text_atomic(path: Path, text: str) -> None:
@@ -35,17 +44,21 @@ def _write_text_atomic(path: Path, text: str) -> None:
 
 
 def rng_state() -> dict[str, Any]:
-    """Python, NumPy and torch generator states."""
+    """Python, NumPy and torch generator states, as tensors and plain Python values."""
+    name, keys, pos, has_gauss, cached = np.random.get_state()
     return {
         "python": random.getstate(),
-        "numpy": np.random.get_state(),
+        "numpy": (name, torch.from_numpy(keys.astype(np.int64)), pos, has_gauss, cached),
         "torch": torch.get_rng_state(),
     }
 
 
 def set_rng_state(state: dict[str, Any]) -> None:
+    """Restore :func:`rng_state` (also the NumPy-array form that older checkpoints hold)."""
     random.setstate(state["python"])
-    np.random.set_state(state["numpy"])
+    name, keys, pos, has_gauss, cached = state["numpy"]
+    keys = keys.numpy() if isinstance(keys, torch.Tensor) else np.asarray(keys)
+    np.random.set_state((name, keys.astype(np.uint32), int(pos), int(has_gauss), float(cached)))
     torch.set_rng_state(state["torch"])
 
 
@@ -92,7 +105,10 @@ def latest_checkpoint(path: str | os.PathLike) -> Path:
         raise DrlrError(
             f"{path}: no checkpoint found (expected {latest}); pass a run dir written by `drlr train`"
         )
-    ckpt = root / latest.read_text().strip()
+    name = latest.read_text().strip()
+    if not _CKPT_NAME.match(name):
+        raise DrlrError(f"{latest}: names {name[:80]!r}, not a checkpoint folder ckpt-<frames>")
+    ckpt = root / name
     if not (ckpt / "state.pt").exists():
         raise DrlrError(
             f"{ckpt}: the checkpoint is incomplete; remove {latest} to fall back to an older one"
@@ -101,9 +117,66 @@ def latest_checkpoint(path: str | os.PathLike) -> Path:
 
 
 def load_state(ckpt: Path) -> dict[str, Any]:
-    try:
-        return torch.load(ckpt / "state.pt", weights_only=False, map_location="cpu")
-    except Exception as exc:
-        raise DrlrError(
-            f"{ckpt}/state.pt: cannot read the checkpoint ({type(exc).__name__}: {exc})"
-        ) from exc
+    """The checkpoint's state, after checking that every file of the checkpoint opens safely.
+
+    The replay files are checked here too (not loaded), so that a run with a bad one is refused
+    before anything of the run is built or written.
+    """
+    path = Path(ckpt) / "state.pt"
+    state = load_pt(path, "checkpoint state")
+    if not isinstance(state, dict) or not isinstance(state.get("config"), dict):
+        raise DrlrError(f"{path}: not a drlr checkpoint state (no saved config)")
+    if (Path(ckpt) / "replay").is_dir():
+        verify_replay(Path(ckpt) / "replay")
+    return state
+
+
+# ------------------------------------------------------------------------------------ convert
+
+
+def _plain(value: Any) -> Any:
+    """``value`` with NumPy arrays and scalars replaced by tensors and Python numbers."""
+    if isinstance(value, np.ndarray) and value.dtype != object:
+        return torch.from_numpy(np.array(value))
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return type(value)(_plain(v) for v in value)
+    return value
+
+
+def _convert_file(path: Path) -> bool:
+    """Rewrite one ``.pt`` of a trusted run in the safe form; False when it already is."""
+    if is_safe_pt(path):
+        return False
+    # The user vouched for this run (`drlr convert`): the only place drlr unpickles freely.
+    value = _plain(torch.load(path, map_location="cpu", weights_only=False))
+    tmp = path.with_name(path.name + ".convert.tmp")
+    torch.save(value, tmp)
+    if not is_safe_pt(tmp):
+        tmp.unlink()
+        load_pt(path, path.name, hint="drlr cannot convert it: it holds objects drlr never writes")
+    os.replace(tmp, path)
+    return True
+
+
+def convert_run(path: str | os.PathLike) -> list[Path]:
+    """Rewrite the checkpoints of a run you trust so that they open safely; the files changed.
+
+    Loads each ``state.pt`` and ``replay/replay_meta.pt`` with the full unpickler (this executes
+    what the file says: only for runs you trust), turns NumPy values into tensors and numbers and
+    replaces the file atomically once the result opens with the restricted unpickler.
+    """
+    p = Path(path).expanduser()
+    if (p / "state.pt").exists():
+        folders = [p]
+    else:
+        folders = sorted(
+            f for f in (p / "checkpoints").glob("ckpt-*") if f.is_dir() and _CKPT_NAME.match(f.name)
+        )
+    if not folders:
+        raise DrlrError(f"{path}: no checkpoint found; pass a run dir written by `drlr train`")
+    files = [f / name for f in folders for name in ("state.pt", "replay/replay_meta.pt")]
+    return [f for f in files if f.exists() and _convert_file(f)]

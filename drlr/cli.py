@@ -3,13 +3,15 @@
 ::
 
     drlr train [hydra overrides]                 train (default: SAC on Pendulum-v1, a few minutes)
-    drlr eval checkpoint=<run dir> [episodes=N video=true policy=rl|hybrid]
+    drlr eval checkpoint=<run dir> [episodes=N video=true policy=rl|hybrid allow_code=false]
+    drlr convert checkpoint=<run dir you trust>  rewrite an older run's checkpoints in the safe form
     drlr demos record env=<task> n=10 [out=<dir> noise=0.1 quality=expert seed=0 env.<key>=...]
     drlr expert env=<task> [episodes=50 noise=0 seed=0 video=<file.mp4> env.<key>=...]
     drlr ref train env=<task> demos=<dataset> [ref=bc|td3bc out=<file> seed=0]
 
 Errors in the input (unknown keys, bad files, bad values) end with one line on stderr and exit
-status 2; nothing already on disk is modified.
+status 2; nothing already on disk is modified. Opening a run (``eval``, ``train resume=``) never
+executes code from it (docs/security.md).
 """
 
 from __future__ import annotations
@@ -60,10 +62,35 @@ def _env_config(env: str | None, env_overrides: list[str], command: str) -> dict
     return plain(compose([f"env={env}", *env_overrides]).env)
 
 
+def _allow_code(args: Sequence[str]) -> tuple[bool, list[str]]:
+    """(``allow_code=`` given and true, the other arguments)."""
+    flags = [a.partition("=")[2] for a in args if a.startswith("allow_code=")]
+    return bool(flags and yaml.safe_load(flags[-1])), [
+        a for a in args if not a.startswith("allow_code=")
+    ]
+
+
+def _check_resumed_config(args: Sequence[str], allow_code: bool) -> None:
+    """``resume=<run>``: the run's saved config may import code only with allow_code=true."""
+    from pathlib import Path
+
+    from omegaconf import OmegaConf
+
+    from drlr.safe_io import require_code_allowed
+
+    resume = next((a.split("=", 1)[1] for a in args if a.startswith("resume=")), None)
+    path = Path(resume) / "config.yaml" if resume else None
+    if path is not None and path.is_file():
+        saved = OmegaConf.to_container(OmegaConf.load(path), resolve=False)
+        require_code_allowed(saved, path, allow_code)
+
+
 def cmd_train(args: Sequence[str]) -> int:
     from drlr.config import compose
     from drlr.trainer import TrainingRun
 
+    allow_code, args = _allow_code(args)
+    _check_resumed_config(args, allow_code)
     cfg = compose(args)
     run = TrainingRun(cfg, resume=cfg.get("resume"))
     print(f"drlr: run directory {run.run_dir}", flush=True)
@@ -87,19 +114,47 @@ def cmd_eval(args: Sequence[str]) -> int:
 
     opts, env_overrides = parse_pairs(
         args,
-        {"checkpoint": None, "episodes": 5, "video": False, "policy": None, "seed": None},
+        {
+            "checkpoint": None,
+            "episodes": 5,
+            "video": False,
+            "policy": None,
+            "seed": None,
+            "allow_code": False,
+        },
         "eval",
     )
     if env_overrides:
         raise DrlrError("env.* overrides are not accepted; the checkpoint's env config is used")
     if not opts["checkpoint"]:
         raise DrlrError("checkpoint=<run dir or checkpoint dir> is required")
+    from drlr.checkpoint import latest_checkpoint, load_state
+    from drlr.safe_io import require_code_allowed
+
+    ckpt = latest_checkpoint(str(opts["checkpoint"]))
+    require_code_allowed(load_state(ckpt)["config"], ckpt / "state.pt", bool(opts["allow_code"]))
     metrics, video = evaluate_checkpoint(
         str(opts["checkpoint"]), int(opts["episodes"]), opts["video"], opts["policy"], opts["seed"]
     )
     print(format_metrics(metrics))
     if video:
         print(f"drlr: video written to {video}")
+    return 0
+
+
+def cmd_convert(args: Sequence[str]) -> int:
+    from drlr.checkpoint import convert_run
+
+    opts, _ = parse_pairs(args, {"checkpoint": None}, "convert", passthrough=())
+    if not opts["checkpoint"]:
+        raise DrlrError("checkpoint=<run dir you trust> is required")
+    changed = convert_run(str(opts["checkpoint"]))
+    for path in changed:
+        print(f"drlr: converted {path}")
+    print(
+        f"drlr: {len(changed)} file(s) rewritten; every checkpoint of {opts['checkpoint']} "
+        "now opens without unpickling code"
+    )
     return 0
 
 
@@ -188,6 +243,10 @@ COMMANDS: dict[str, tuple[Callable[[Sequence[str]], int], str]] = {
     "eval": (
         cmd_eval,
         "evaluate a checkpoint: drlr eval checkpoint=<run dir> [episodes=N video=true]",
+    ),
+    "convert": (
+        cmd_convert,
+        "rewrite a trusted older run so it opens safely: drlr convert checkpoint=<run dir>",
     ),
     "demos": (
         cmd_demos,

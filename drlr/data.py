@@ -35,6 +35,7 @@ from torchrl.data import (
 )
 
 from drlr import DrlrError
+from drlr.safe_io import load_pt
 
 TRANSITION_KEYS: tuple[Any, ...] = (
     "observation",
@@ -308,11 +309,15 @@ def make_online_replay(
     )
 
 
+_REPLAY_META_KEYS = ("len", "writer", "max_priority", "sum", "min")
+
+
 def save_replay(replay: TensorDictPrioritizedReplayBuffer, path: str | os.PathLike) -> None:
     """Checkpoint the filled part of a prioritized replay: rows, priorities, writer cursor.
 
     TorchRL's ``dumps`` copies the whole capacity (73 MB for an almost empty 300k drawer buffer)
     and reads the priority trees element by element; this writes only the ``len(replay)`` rows.
+    The metadata holds tensors, numbers and dicts only, so it opens with ``weights_only=True``.
     """
     path = Path(path)
     path.mkdir(parents=True, exist_ok=True)
@@ -331,13 +336,43 @@ def save_replay(replay: TensorDictPrioritizedReplayBuffer, path: str | os.PathLi
         replay.storage.get(torch.arange(n)).memmap(prefix=path / "rows")
 
 
-def load_replay(replay: TensorDictPrioritizedReplayBuffer, path: str | os.PathLike) -> None:
-    """Restore :func:`save_replay`'s checkpoint into an empty buffer of the same capacity."""
+def _read_replay_meta(path: Path) -> dict[str, Any]:
+    meta = load_pt(path / "replay_meta.pt", "replay metadata")
+    missing = [k for k in _REPLAY_META_KEYS if not isinstance(meta, dict) or k not in meta]
+    if missing:
+        raise DrlrError(f"{path / 'replay_meta.pt'}: not drlr replay metadata (no {missing[0]!r})")
+    return meta
+
+
+def _read_replay_rows(path: Path, device: str | None = None) -> TensorDict:
+    """The saved rows; pickled non-tensor fields are refused (they could run code)."""
+    try:
+        return TensorDict.load_memmap(path / "rows", allow_pickle=False, device=device)
+    except Exception as exc:
+        raise DrlrError(
+            f"{path / 'rows'}: cannot open the replay rows ({type(exc).__name__}: "
+            f"{(str(exc).splitlines() or [''])[0][:200]})"
+        ) from exc
+
+
+def verify_replay(path: str | os.PathLike) -> None:
+    """Check that :func:`load_replay` would open ``path`` safely, without reading the rows."""
     path = Path(path)
-    meta = torch.load(path / "replay_meta.pt", weights_only=False)
+    if _read_replay_meta(path)["len"]:
+        _read_replay_rows(path, device="meta")
+
+
+def load_replay(replay: TensorDictPrioritizedReplayBuffer, path: str | os.PathLike) -> None:
+    """Restore :func:`save_replay`'s checkpoint into an empty buffer of the same capacity.
+
+    Opens only tensors and plain values (``weights_only`` metadata, memory-mapped rows without
+    pickle): a crafted file is refused with a one-line :class:`~drlr.DrlrError`.
+    """
+    path = Path(path)
+    meta = _read_replay_meta(path)
     n = meta["len"]
     if n:
-        replay.extend(TensorDict.load_memmap(path / "rows").clone())
+        replay.extend(_read_replay_rows(path).clone())
         idx = np.arange(n)
         replay.sampler._sum_tree[idx] = meta["sum"].numpy()
         replay.sampler._min_tree[idx] = meta["min"].numpy()
