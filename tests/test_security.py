@@ -1,0 +1,218 @@
+"""Opening a checkpoint or a run never executes code from it (docs/security.md).
+
+One tiny DRLR run on Pendulum (its own reference policy, replay checkpoint) is trained once; each
+test copies it, plants a crafted file that creates a marker file when unpickled, and checks that
+``drlr eval`` and ``drlr train resume=`` refuse it with one line and exit 2, that the marker was
+never created and that nothing in the run changed.
+"""
+
+from __future__ import annotations
+
+import pathlib
+import random
+import shutil
+
+import numpy as np
+import pytest
+import torch
+from conftest import FAST, run_cli
+from omegaconf import OmegaConf
+
+from drlr.cli import main
+from drlr.config import compose
+from drlr.data import TRANSITION_KEYS
+from drlr.envs import make_env
+from drlr.safe_io import code_entries
+from drlr.trainer import TrainingRun
+
+TRAIN = [
+    *FAST,
+    "env=pendulum",
+    "algo=drlr",
+    "logger=csv",
+    "collector.frames_per_batch=100",
+    "init_random_frames=100",
+    "algo.demo_batch_size=8",
+    "algo.compare_batch_size=8",
+    "ref.steps=20",
+    "eval.episodes=1",
+    "eval.interval=200",
+    "checkpoint.interval=200",
+    "log_interval=100",
+]
+CRAFTED = (
+    "checkpoints/ckpt-0000000200/state.pt",
+    "checkpoints/ckpt-0000000200/replay/replay_meta.pt",
+    "reference.pt",
+)
+
+
+class Touch:
+    """Unpickling this creates ``marker``: what a malicious file would do with real code."""
+
+    def __init__(self, marker: pathlib.Path) -> None:
+        self.marker = marker
+
+    def __reduce__(self):
+        return (pathlib.Path.touch, (self.marker,))
+
+
+def _demos(path: pathlib.Path) -> pathlib.Path:
+    env = make_env({"name": "Pendulum-v1", "max_episode_steps": 20}, seed=3)
+    torch.manual_seed(0)
+    ep = env.rollout(60, break_when_any_done=False)
+    env.close()
+    np.savez(
+        path,
+        observations=ep["observation"].numpy(),
+        actions=ep["action"].numpy(),
+        rewards=ep["next", "reward"].reshape(-1).numpy(),
+        terminations=ep["next", "terminated"].reshape(-1).numpy(),
+        truncations=ep["next", "truncated"].reshape(-1).numpy(),
+    )
+    return path
+
+
+def _tensors(tree, prefix=""):
+    """Every tensor of a nested state dict, by path."""
+    if isinstance(tree, torch.Tensor):
+        return {prefix: tree.detach().clone()}
+    if isinstance(tree, dict):
+        items = tree.items()
+    elif isinstance(tree, list | tuple):
+        items = enumerate(tree)
+    else:
+        return {}
+    return {k: v for key, sub in items for k, v in _tensors(sub, f"{prefix}/{key}").items()}
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+    """(run dir, the live tensors at its last checkpoint) of a 200-frame DRLR run."""
+    root = tmp_path_factory.mktemp("security")
+    demos = _demos(root / "demos.npz")
+    run = TrainingRun(
+        compose([*TRAIN, f"demos.path={demos}", f"run_dir={root / 'run'}", "total_frames=200"])
+    )
+    result = run.train()
+    assert result["frames"] == 200 and (root / "run" / "reference.pt").exists()
+    n = len(run.replay)
+    live = {
+        "loss": _tensors(run.algorithm.loss.state_dict()),
+        "policy": _tensors(run.algorithm.exploration_policy.state_dict()),
+        "stepper": _tensors(run.stepper.state_dict()),
+        "rows": run.replay.storage.get(torch.arange(n)).select(*TRANSITION_KEYS).clone(),
+        "sum": torch.as_tensor(run.replay.sampler._sum_tree[np.arange(n)]),
+    }
+    return root / "run", live
+
+
+def _copy(trained, tmp_path) -> pathlib.Path:
+    run = tmp_path / "run"
+    shutil.copytree(trained[0], run)
+    return run
+
+
+def _snapshot(root: pathlib.Path):
+    return {p: (p.stat().st_size, p.stat().st_mtime_ns) for p in root.rglob("*")}
+
+
+def _one_error_line(capsys, rc, *needles):
+    err = [ln for ln in capsys.readouterr().err.splitlines() if ln.strip()]
+    assert rc == 2 and len(err) == 1, err
+    assert all(n in err[0] for n in needles), err[0]
+    return err[0]
+
+
+@pytest.mark.parametrize("crafted", CRAFTED)
+def test_a_crafted_file_is_refused_and_nothing_of_it_runs(trained, tmp_path, capsys, crafted):
+    run, marker = _copy(trained, tmp_path), tmp_path / "MARKER"
+    torch.save({"format": "drlr-reference-v1", "payload": Touch(marker)}, run / crafted)
+    before = _snapshot(run)
+    for args in (
+        ["eval", f"checkpoint={run}", "episodes=1"],
+        ["train", f"resume={run}", "total_frames=300"],
+    ):
+        rc = main(args)
+        line = _one_error_line(capsys, rc, str(run / crafted))
+        assert not marker.exists(), (args, line)
+        assert _snapshot(run) == before, args
+    # The file is truly malicious: opening it the unsafe way runs it.
+    torch.load(run / crafted, weights_only=False)
+    assert marker.exists()
+
+
+def test_the_drlr_command_refuses_a_crafted_state(trained, tmp_path):
+    run, marker = _copy(trained, tmp_path), tmp_path / "MARKER"
+    state = run / CRAFTED[0]
+    torch.save({"frames": 200, "config": {}, "rng": Touch(marker)}, state)
+    res = run_cli("train", f"resume={run}", "total_frames=300", cwd=tmp_path)
+    err = [ln for ln in res.stderr.splitlines() if ln.strip()]
+    assert res.returncode == 2 and len(err) == 1, res.stderr[-2000:]
+    assert f"{state}: refused to open the checkpoint state" in err[0] and "getattr" in err[0]
+    assert not marker.exists()
+
+
+def test_a_run_whose_config_names_code_needs_allow_code(trained, tmp_path, capsys):
+    run, marker = _copy(trained, tmp_path), tmp_path / "MARKER"
+    (tmp_path / "evil_mod.py").write_text(
+        f"import pathlib\npathlib.Path({str(marker)!r}).touch()\n"
+    )
+    state_path = run / CRAFTED[0]
+    state = torch.load(state_path, weights_only=True)
+    state["config"]["env"]["imports"] = ["evil_mod"]
+    torch.save(state, state_path)
+    cfg = OmegaConf.load(run / "config.yaml")
+    cfg.env.name = "evil_mod:Pendulum-v1"
+    OmegaConf.save(cfg, run / "config.yaml")
+    before = _snapshot(run)
+    rc = main(["eval", f"checkpoint={run}", "episodes=1"])
+    _one_error_line(capsys, rc, str(state_path), "env.imports=[evil_mod]", "allow_code=true")
+    rc = main(["train", f"resume={run}", "total_frames=300"])
+    _one_error_line(capsys, rc, str(run / "config.yaml"), "env.name=evil_mod:Pendulum-v1")
+    assert not marker.exists() and _snapshot(run) == before
+
+
+def test_shipped_configs_name_no_code_and_code_entries_are_found():
+    for env in ("pendulum", "mountain_car", "bucket_loading", "open_drawer"):
+        assert code_entries(OmegaConf.to_container(compose([f"env={env}"]))) == []
+    for algo in ("sac", "td3", "drlr", "drlr_td3", "ibrl", "ibrl_sac", "rlpd"):
+        assert code_entries(OmegaConf.to_container(compose(["env=pendulum", f"algo={algo}"]))) == []
+    cfg = {
+        "env": {"name": "pkg.mod:Env-v0", "imports": ["a", "b"], "device": "cuda:0"},
+        "expert": "my.experts:Expert",
+        "x": [{"_target_": "os.system"}, "http://host:80/x", "12:30"],
+    }
+    assert code_entries(cfg) == [
+        "env.name=pkg.mod:Env-v0",
+        "env.imports=[a,b]",
+        "expert=my.experts:Expert",
+        "x[0]._target_=os.system",
+    ]
+
+
+def test_round_trip_train_checkpoint_resume_eval_is_bitwise(trained, tmp_path, capsys):
+    run, live = _copy(trained, tmp_path), trained[1]
+    saved = torch.load(run / CRAFTED[0], weights_only=True)
+    assert torch.serialization.get_unsafe_globals_in_checkpoint(run / CRAFTED[0]) == []
+    resumed = TrainingRun(compose([f"resume={run}", "total_frames=300"]), resume=run)
+    restored = {
+        "loss": _tensors(resumed.algorithm.loss.state_dict()),
+        "policy": _tensors(resumed.algorithm.exploration_policy.state_dict()),
+        "stepper": _tensors(resumed.stepper.state_dict()),
+    }
+    for part, tensors in restored.items():
+        assert tensors.keys() == live[part].keys() and len(tensors) > 0, part
+        for key, value in tensors.items():
+            assert torch.equal(value, live[part][key]), (part, key)
+    n = live["rows"].shape[0]
+    rows = resumed.replay.storage.get(torch.arange(n)).select(*TRANSITION_KEYS)
+    assert len(resumed.replay) == n and (rows == live["rows"]).all()
+    assert torch.equal(torch.as_tensor(resumed.replay.sampler._sum_tree[np.arange(n)]), live["sum"])
+    # RNG states are restored last in TrainingRun: they equal the checkpoint's exactly.
+    assert random.getstate() == saved["rng"]["python"]
+    assert np.array_equal(np.random.get_state()[1], saved["rng"]["numpy"][1].numpy())
+    assert torch.equal(torch.get_rng_state(), saved["rng"]["torch"])
+    assert resumed.train()["frames"] == 300
+    assert main(["eval", f"checkpoint={run}", "episodes=1"]) == 0
+    assert "frames=300" in capsys.readouterr().out
