@@ -14,3 +14,12 @@ class DrlrWarning(UserWarning):
 
 class DrlrError(Exception):
     """A user-facing error: the message is one line saying what is wrong and how to fix it."""
+
+
+def _apply_patches() -> None:
+    from drlr import tensordict_patch
+
+    tensordict_patch.apply()
+
+
+_apply_patches()

@@ -31,6 +31,7 @@ from torch import nn
 from torchrl.envs.utils import ExplorationType, exploration_type, set_exploration_type
 
 from drlr import DrlrError
+from drlr.critic_ensemble import stacked_critic
 
 RULES = ("drlr", "drlr_per_sample", "drlr_nearest", "ibrl", "ibrl_soft", "none")
 # Rules whose reference values come from demo states, not from the states at hand.
@@ -167,7 +168,17 @@ def critic_values(
     action: torch.Tensor,
     action_key="action",
 ) -> torch.Tensor:
-    """Q of every ensemble member: ``[N, *batch]`` (vmap over the stacked ``params``)."""
+    """Q of every ensemble member: ``[N, *batch]``.
+
+    Batched matmuls over the stacked ``params`` where the critic's structure allows
+    (:func:`drlr.critic_ensemble.stacked_critic`), else ``vmap`` over parameter swaps.
+    """
+    stacked = stacked_critic(critic) if action_key == "action" else None
+    if stacked is not None:
+        obs = obs_td.get("observation")
+        batch = obs.shape[:-1]
+        q = stacked(params, obs.reshape(-1, obs.shape[-1]), action.reshape(-1, action.shape[-1]))
+        return q.reshape(q.shape[0], *batch)
     td = obs_td.copy()
     td.set(action_key, action)
 

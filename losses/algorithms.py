@@ -1,8 +1,10 @@
-"""Builders of the demonstration methods: ``drlr``, ``drlr_td3``, ``ibrl``, ``ibrl_sac``, ``rlpd``.
+"""Builders of the methods: ``sac``, ``td3``, ``drlr``, ``drlr_td3``, ``ibrl``, ``ibrl_sac``, ``rlpd``.
 
 Each builder reads its ``algo`` config (``configs/algo/<name>.yaml``, every key commented there) and
 the :class:`~drlr.losses.factory.BuildContext` (reference policy, demo states, task defaults):
 
+- ``sac`` / ``td3``: :class:`DRLRLoss` / :class:`IBRLLoss` with no selection rule: TorchRL's SAC and
+  TD3 losses, with drlr's batched critic ensemble (:mod:`drlr.critic_ensemble`);
 - ``drlr``: :class:`DRLRLoss` (SAC) with the paper's rule in the bootstrap and while acting (Ours_SAC);
 - ``ibrl_sac``: the same SAC loss with IBRL's per-sample rule (IBRL_SAC);
 - ``drlr_td3``: :class:`IBRLLoss` (TD3, RED-Q ensemble) with DRLR's rule (Ours_TD3);
@@ -199,6 +201,22 @@ def _td3_family(
         extras={"demo_gaussian": _demo_gaussian(algo_cfg, ctx), "eval_policies": eval_policies},
         target_updater=updater,
     )
+
+
+@register_algorithm("sac")
+def build_sac(
+    algo_cfg: Mapping[str, Any], obs_dim: int, action_spec: Bounded, ctx: BuildContext
+) -> Algorithm:
+    """Soft Actor-Critic: TorchRL's SAC loss (as :class:`DRLRLoss` with no selection), twin critics."""
+    return _sac_family("sac", algo_cfg, obs_dim, action_spec, ctx)
+
+
+@register_algorithm("td3")
+def build_td3(
+    algo_cfg: Mapping[str, Any], obs_dim: int, action_spec: Bounded, ctx: BuildContext
+) -> Algorithm:
+    """TD3: TorchRL's TD3 loss (as :class:`IBRLLoss` with no selection), Gaussian exploration."""
+    return _td3_family("td3", algo_cfg, obs_dim, action_spec, ctx)
 
 
 @register_algorithm("drlr")

@@ -25,6 +25,7 @@ from tensordict.utils import NestedKey
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from drlr import DrlrError
+from drlr.critic_ensemble import stacked_critic
 from drlr.selection import (
     DEMO_RULES,
     check_rule,
@@ -36,6 +37,13 @@ from drlr.selection import (
     random_heads,
     select_reference,
 )
+
+# TorchRL's vmapped critic calls (SACLoss, TD3Loss) and whether their tensordict is batched per critic.
+_VMAP_CRITIC_CALLS = {
+    "_vmap_qnetworkN0": False,
+    "_vmap_qnetwork00": True,
+    "_vmap_qvalue_network00": True,
+}
 
 
 @dataclass
@@ -74,6 +82,19 @@ class BootstrapSelectionMixin:
             kwargs["num_qvalue_nets"] = len(qvalue_network)
         kwargs.setdefault("loss_function", "l2")
         return kwargs
+
+    def _make_vmap(self) -> None:
+        """TorchRL's vmapped critic calls, replaced by batched matmuls where the critic allows.
+
+        See :mod:`drlr.critic_ensemble`: same function, same stacked parameters, no ``vmap``.
+        """
+        super()._make_vmap()
+        stacked = stacked_critic(self.qvalue_network)
+        if stacked is None:
+            return
+        for name, td_batched in _VMAP_CRITIC_CALLS.items():
+            if hasattr(self, name):
+                setattr(self, name, stacked.as_vmap(td_batched))
 
     def _set_in_keys(self) -> None:
         super()._set_in_keys()

@@ -29,13 +29,13 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import torch
-from tensordict.nn import TensorDictModuleBase, TensorDictSequential
+from tensordict.nn import TensorDictModuleBase
 from torchrl.data import Bounded
 from torchrl.modules import AdditiveGaussianModule
-from torchrl.objectives import LossModule, SACLoss, SoftUpdate, TD3Loss, ValueEstimators
+from torchrl.objectives import LossModule, SACLoss, SoftUpdate
 
 from drlr import DrlrError
-from drlr.nets import NetConfig, make_critic, make_deterministic_actor, make_sac_actor
+from drlr.nets import NetConfig
 
 
 @dataclass
@@ -129,7 +129,11 @@ def resolve_entropy(
 
 
 def _adam(params: Any, lr: float) -> torch.optim.Optimizer:
-    return torch.optim.Adam(list(params), lr=lr)
+    """Adam; the fused kernel where every parameter allows it (CPU: 0.27 ms against 0.67 ms per
+    step of a twin 256-256 critic, same update rule up to floating-point rounding)."""
+    params = list(params)
+    fused = all(p.is_floating_point() and p.device.type in ("cpu", "cuda") for p in params)
+    return torch.optim.Adam(params, lr=lr, fused=fused or None)
 
 
 def _values(params: Any) -> list[torch.Tensor]:
@@ -168,62 +172,4 @@ def gaussian_exploration(action_spec: Bounded, std: float) -> AdditiveGaussianMo
     """TD3's constant-std Gaussian action noise (active only under random exploration)."""
     return AdditiveGaussianModule(
         spec=action_spec, sigma_init=std, sigma_end=std, annealing_num_steps=1
-    )
-
-
-@register_algorithm("sac")
-def build_sac(
-    algo_cfg: Mapping[str, Any], obs_dim: int, action_spec: Bounded, ctx: BuildContext
-) -> Algorithm:
-    """Soft Actor-Critic (TorchRL's ``SACLoss``, twin critics, learned or fixed temperature)."""
-    actor = make_sac_actor(obs_dim, action_spec, net_config(algo_cfg.get("actor_net")))
-    critic = make_critic(obs_dim, action_spec.shape[-1], net_config(algo_cfg.get("critic_net")))
-    alpha, fixed = resolve_entropy(algo_cfg, ctx.task_defaults)
-    loss = SACLoss(
-        actor,
-        critic,
-        num_qvalue_nets=algo_cfg.get("num_qvalue_nets", 2),
-        loss_function=algo_cfg.get("loss_function", "l2"),
-        alpha_init=alpha,
-        fixed_alpha=fixed,
-        target_entropy=algo_cfg.get("target_entropy", "auto"),
-        action_spec=action_spec,
-    )
-    loss.make_value_estimator(ValueEstimators.TD0, gamma=algo_cfg["gamma"])
-    return Algorithm(
-        name="sac",
-        loss=loss,
-        exploration_policy=actor,
-        eval_policy=actor,
-        optimizers=sac_optimizers(loss, algo_cfg),
-        tau=algo_cfg["tau"],
-    )
-
-
-@register_algorithm("td3")
-def build_td3(
-    algo_cfg: Mapping[str, Any], obs_dim: int, action_spec: Bounded, ctx: BuildContext
-) -> Algorithm:
-    """TD3 (TorchRL's ``TD3Loss``): Gaussian exploration noise, target smoothing, delayed actor."""
-    actor = make_deterministic_actor(obs_dim, action_spec, net_config(algo_cfg.get("actor_net")))
-    critic = make_critic(obs_dim, action_spec.shape[-1], net_config(algo_cfg.get("critic_net")))
-    loss = TD3Loss(
-        actor,
-        critic,
-        action_spec=action_spec,
-        num_qvalue_nets=algo_cfg.get("num_qvalue_nets", 2),
-        policy_noise=algo_cfg["policy_noise"],
-        noise_clip=algo_cfg["noise_clip"],
-        loss_function=algo_cfg.get("loss_function", "l2"),
-    )
-    loss.make_value_estimator(ValueEstimators.TD0, gamma=algo_cfg["gamma"])
-    noise = gaussian_exploration(action_spec, algo_cfg["exploration_std"])
-    interval = algo_cfg.get("actor_update_interval", 2)
-    return Algorithm(
-        name="td3",
-        loss=loss,
-        exploration_policy=TensorDictSequential(actor, noise),
-        eval_policy=actor,
-        optimizers=actor_critic_optimizers(loss, algo_cfg, interval),
-        tau=algo_cfg["tau"],
     )

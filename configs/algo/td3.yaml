@@ -15,6 +15,7 @@ batch_size: 128            # online replay rows per gradient step
 demo_batch_size: 0         # demo rows per gradient step
 demos_in_loss: false       # train on the demo rows too
 grad_clip: 1.0             # gradient-norm clip per optimiser (null = off)
+actor_q_reduction: first     # actor maximises the first critic (TD3)
 actor_net:
   hidden: [256, 256]
   activation: ReLU

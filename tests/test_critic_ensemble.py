@@ -1,0 +1,62 @@
+"""The batched-matmul critic ensemble gives vmap's values and gradients."""
+
+import pytest
+import torch
+from tensordict import TensorDict
+
+from drlr.critic_ensemble import stacked_critic
+from drlr.nets import NetConfig, make_critic
+from drlr.selection import critic_values
+
+
+def _vmap_values(critic, params, obs, action):
+    td = TensorDict({"observation": obs, "action": action}, obs.shape[:1])
+
+    def one(td_, p):
+        with p.to_module(critic):
+            return critic(td_).get("state_action_value")
+
+    return torch.vmap(one, (None, 0))(td, params).squeeze(-1)
+
+
+@pytest.mark.parametrize("layer_norm", [False, True])
+def test_values_and_gradients_match_vmap(layer_norm):
+    torch.manual_seed(0)
+    cfg = NetConfig(hidden=(8, 6), layer_norm=layer_norm)
+    critics = [make_critic(3, 2, cfg) for _ in range(3)]
+    params = TensorDict.from_modules(*critics, as_module=True)
+    obs, action = torch.randn(5, 3), torch.randn(5, 2)
+    stacked = stacked_critic(critics[0])
+    assert stacked is not None
+    fast = stacked(params, obs, action)
+    slow = _vmap_values(critics[0], params, obs, action)
+    assert fast.shape == (3, 5)
+    torch.testing.assert_close(fast, slow, rtol=1e-5, atol=1e-6)
+    g_fast = torch.autograd.grad(fast.square().sum(), list(params.values(True, True)))
+    g_slow = torch.autograd.grad(slow.square().sum(), list(params.values(True, True)))
+    for a, b in zip(g_fast, g_slow, strict=True):
+        torch.testing.assert_close(a, b, rtol=1e-5, atol=1e-6)
+
+
+def test_per_member_inputs_and_nested_batches():
+    torch.manual_seed(1)
+    critics = [make_critic(3, 2, NetConfig(hidden=(4,))) for _ in range(2)]
+    params = TensorDict.from_modules(*critics, as_module=True)
+    stacked = stacked_critic(critics[0])
+    obs, action = torch.randn(2, 5, 3), torch.randn(2, 5, 2)
+    per_member = stacked(params, obs, action)
+    for i, c in enumerate(critics):
+        td = TensorDict({"observation": obs[i], "action": action[i]}, [5])
+        torch.testing.assert_close(per_member[i], c(td)["state_action_value"].squeeze(-1))
+    nested = critic_values(
+        critics[0], params, TensorDict({"observation": obs}, [2, 5]), action
+    )  # a [2, 5] batch of states, every member on every state
+    assert nested.shape == (2, 2, 5)
+    for i, c in enumerate(critics):
+        td = TensorDict({"observation": obs[1], "action": action[1]}, [5])
+        torch.testing.assert_close(nested[i, 1], c(td)["state_action_value"].squeeze(-1))
+
+
+def test_unsupported_structure_falls_back():
+    critic = make_critic(3, 2, NetConfig(hidden=(4,), dropout=0.1))
+    assert stacked_critic(critic) is None
