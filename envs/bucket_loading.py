@@ -7,9 +7,11 @@ and sparse reward, and replaces the particles by the Fundamental Earthmoving Equ
 pile (:mod:`drlr.envs.bucket_soil`) and the Appendix's joint dynamics and controllers
 (:mod:`drlr.envs.bucket_dynamics`).
 
-- observation ``[q1, q2, L_a, tau_e]``: boom angle and bucket attitude (rad, IMU angles), advance
-  length of the loader since the episode start (m), estimated external load torque on the boom
-  scaled by ``TAU_SCALE`` and clipped to [-1, 1]; white noise U(-1e-4, 1e-4) on each entry.
+- observation ``[q1, q2, L_a, tau_e, t/T]``: boom angle and bucket attitude (rad, IMU angles),
+  advance length of the loader since the episode start (m), estimated external load torque on the
+  boom scaled by ``TAU_SCALE`` and clipped to [-1, 1], with white noise U(-1e-4, 1e-4) on each of
+  these four (the paper's observation); then the loading cycle's progress ``t / horizon`` in
+  [0, 1] (``observe_time: true``, the default; ``false`` keeps the paper's four entries).
 - action ``[q_d1, q_d2, tau_d]`` in [-1, 1]^3: boom and bucket position references normalised
   over the joint ranges (q_d1 = -1 boom down, +1 full lift; q_d2 = -1 fully racked back, +1
   tilted forward) and the admittance torque reference ``tau_d = a3 * TAU_SCALE`` (P1 only).
@@ -17,9 +19,13 @@ pile (:mod:`drlr.envs.bucket_soil`) and the Appendix's joint dynamics and contro
   randomised constant speed); once ``q_d2 <= -0.5`` the env latches P2&P3 (inverse-dynamics
   position control, the loader stops).
 - reward: the paper's sparse reward or a dense potential-shaped variant
-  (:mod:`drlr.envs.bucket_reward`). Episodes last ``horizon`` steps at 10 Hz and end truncated.
+  (:mod:`drlr.envs.bucket_reward`), failure cost ``fail_cost`` (default ``reward_window``).
+- episodes last ``horizon`` steps at 10 Hz: the end of the loading cycle is the end of the task,
+  so the last step is ``terminated`` (``episode_end: terminated``, the default; ``truncated``
+  restores the earlier time-limit ending, whose value bootstraps past the cycle's end).
 
-Extra output entries (all ``[N, 1]``): ``success`` (bool), ``fill_rate`` (true bucket volume over
+Extra output entries (all ``[N, 1]``): ``success`` (bool: the episode's outcome, set at its last
+step only, where it is not a failure), ``fill_rate`` (true bucket volume over
 capacity), ``end_pose_error`` (joint-space distance to the end pose, rad), ``phase`` (bool, True
 in P2&P3) and ``edge_depth`` (m, vertical depth of the cutting edge below the pile surface, <= 0
 outside the pile). The scripted expert reads ``fill_rate``, ``phase`` and ``edge_depth`` (what an
@@ -45,6 +51,7 @@ from drlr.envs.bucket_reward import (
     DENSE_SCALE,
     dense_shaping,
     end_reward,
+    failed,
     fill_reward_from_torque,
     sparse_reward,
 )
@@ -76,6 +83,9 @@ DEFAULTS: dict[str, Any] = {
     "obs_noise": 1e-4,
     "substeps": 2,
     "tau_sat": 180e3,
+    "episode_end": "terminated",
+    "observe_time": True,
+    "fail_cost": None,
 }
 __all__ = [
     "BucketLoadingEnv",
@@ -93,6 +103,8 @@ _CHOICES = {
     "reward": ("sparse", "dense"),
     "admittance": ("one_sided", "two_sided"),
     "setting": SETTINGS,
+    "episode_end": ("terminated", "truncated"),
+    "observe_time": (True, False),
 }
 
 
@@ -118,6 +130,12 @@ class BucketLoadingEnv(EnvBase):
         self.substeps, self.obs_noise = int(cfg["substeps"]), float(cfg["obs_noise"])
         self.two_sided = cfg["admittance"] == "two_sided"
         self.dense = cfg["reward"] == "dense"
+        self.terminal_end, self.observe_time = (
+            cfg["episode_end"] == "terminated",
+            cfg["observe_time"],
+        )
+        cost = cfg["fail_cost"]
+        self.fail_cost = float(self.window if cost is None else cost)
         self._make_specs()
         self._init_state()
         self.set_seed(seed)
@@ -128,7 +146,9 @@ class BucketLoadingEnv(EnvBase):
         flag = lambda: Categorical(2, shape=(*b, 1), dtype=torch.bool, device=dev)  # noqa: E731
         metric = lambda: Unbounded(shape=(*b, 1), dtype=torch.float32, device=dev)  # noqa: E731
         self.observation_spec = Composite(
-            observation=Unbounded(shape=(*b, 4), dtype=torch.float32, device=dev),
+            observation=Unbounded(
+                shape=(*b, 5 if self.observe_time else 4), dtype=torch.float32, device=dev
+            ),
             success=flag(),
             fill_rate=metric(),
             end_pose_error=metric(),
@@ -289,21 +309,23 @@ class BucketLoadingEnv(EnvBase):
             obs = obs + self.obs_noise * (
                 2 * torch.rand(obs.shape, generator=self.rng, device=self.device) - 1
             )
-        truncated = self.t >= self.horizon
+        if self.observe_time:
+            obs = torch.cat([obs, self.t.to(obs.dtype) / self.horizon], -1)
+        end = self.t >= self.horizon
         fill_rate = self.volume / p.capacity
         out = {
             "observation": obs,
-            "success": (r_fill >= 0.5) & (r_end >= 0.5),
+            "success": end & ~failed(r_fill, r_end),
             "fill_rate": fill_rate,
             "end_pose_error": dist,
             "phase": self.phase.clone(),
             "edge_depth": self.edge_depth,
-            "done": truncated.clone(),
-            "terminated": torch.zeros_like(truncated),
-            "truncated": truncated,
+            "done": end.clone(),
+            "terminated": end if self.terminal_end else torch.zeros_like(end),
+            "truncated": torch.zeros_like(end) if self.terminal_end else end,
         }
         if reward:
-            r = sparse_reward(r_fill, r_end, self.t, self.horizon, self.window)
+            r = sparse_reward(r_fill, r_end, self.t, self.horizon, self.window, self.fail_cost)
             potential = fill_rate + r_end
             if self.dense:
                 r = r + dense_shaping(potential, self.potential)
@@ -347,6 +369,10 @@ def _check_kwargs(task_kwargs: dict[str, Any]) -> dict[str, Any]:
         )
     if int(cfg["substeps"]) < 1 or float(cfg["obs_noise"]) < 0 or float(cfg["tau_sat"]) <= 0:
         raise DrlrError("bucket_loading: need substeps >= 1, obs_noise >= 0 and tau_sat > 0")
+    if cfg["fail_cost"] is not None and float(cfg["fail_cost"]) < 0:
+        raise DrlrError(
+            f"bucket_loading: fail_cost must be >= 0 or null (= reward_window), got {cfg['fail_cost']}"
+        )
     return cfg
 
 

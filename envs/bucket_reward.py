@@ -16,18 +16,29 @@ DENSE_SCALE = 10.0  # weight of the potential difference in the dense reward
 
 
 def sparse_reward(
-    r_fill: torch.Tensor, r_end: torch.Tensor, t: torch.Tensor, horizon: int, window: int
+    r_fill: torch.Tensor,
+    r_end: torch.Tensor,
+    t: torch.Tensor,
+    horizon: int,
+    window: int,
+    fail_cost: float = 10.0,
 ) -> torch.Tensor:
-    """The paper's sparse reward (section "DRLR implementation").
+    """The paper's sparse reward (section "DRLR implementation"), with its failure cost a parameter.
 
     ``r_t = R_f + R_e`` on each of the final ``window`` steps (``t > horizon - window``, ``t`` the
-    number of steps taken), replaced by ``-10`` at the final step when the episode fails
-    (``R_f < 0.5`` or ``R_e < 0.5``: below half their maximum of 1), ``0`` otherwise. Holding a full
-    bucket at the end pose earns up to ``2 * window`` (100, the scale of the paper's returns).
+    number of steps taken), replaced by ``-fail_cost`` at the final step when the episode fails
+    (``R_f < 0.5`` or ``R_e < 0.5``: below half their maximum of 1), ``0`` otherwise. The paper's
+    cost is 10; the env's default is ``window``, which takes back all the ``R_e`` a failed
+    episode collected (docs/envs/bucket_loading.md). Holding a full bucket at the end pose earns
+    up to ``2 * window`` (100, the scale of the paper's returns).
     """
     r = torch.where(t > horizon - window, r_fill + r_end, torch.zeros_like(r_fill))
-    fail = (r_fill < 0.5) | (r_end < 0.5)
-    return torch.where((t >= horizon) & fail, torch.full_like(r, -10.0), r)
+    return torch.where((t >= horizon) & failed(r_fill, r_end), torch.full_like(r, -fail_cost), r)
+
+
+def failed(r_fill: torch.Tensor, r_end: torch.Tensor) -> torch.Tensor:
+    """The paper's failure condition: ``R_f < 0.5`` or ``R_e < 0.5``."""
+    return (r_fill < 0.5) | (r_end < 0.5)
 
 
 def dense_shaping(potential: torch.Tensor, potential_prev: torch.Tensor) -> torch.Tensor:

@@ -21,7 +21,7 @@ CONFIG = Path(__file__).resolve().parents[1] / "configs" / "env" / "bucket_loadi
 def test_check_env_specs(num_envs):
     env = make_bucket_loading_env(num_envs=num_envs, seed=0)
     check_env_specs(env)
-    assert env.observation_spec["observation"].shape == (num_envs, 4)
+    assert env.observation_spec["observation"].shape == (num_envs, 5)  # paper's 4 + t / horizon
     assert env.action_spec.shape == (num_envs, 3)
     assert env.action_spec.space.low.min() == -1 and env.action_spec.space.high.max() == 1
     assert env.reward_spec.shape == (num_envs, 1)
@@ -79,13 +79,34 @@ def test_partial_reset_only_touches_the_masked_envs():
     assert out["observation"][0, 2] == 0.0 and torch.equal(out["observation"][1], before[1])
 
 
-def test_episode_truncates_at_the_horizon():
+def test_episode_terminates_at_the_horizon_and_observes_its_progress():
     env = make_bucket_loading_env(num_envs=3, seed=0, horizon=30, reward_window=10)
     roll = env.rollout(100, break_when_any_done=True)
     assert roll.shape == (3, 30)
     nxt = roll["next"]
-    assert nxt["truncated"][:, -1].all() and not nxt["truncated"][:, :-1].any()
-    assert not nxt["terminated"].any() and torch.equal(nxt["done"], nxt["truncated"])
+    assert nxt["terminated"][:, -1].all() and not nxt["terminated"][:, :-1].any()
+    assert not nxt["truncated"].any() and torch.equal(nxt["done"], nxt["terminated"])
+    torch.testing.assert_close(roll["observation"][0, :, 4], torch.arange(30) / 30.0)
+    assert nxt["observation"][:, -1, 4].eq(1.0).all()
+
+
+def test_truncated_end_and_the_papers_four_entries_as_options():
+    env = make_bucket_loading_env(
+        num_envs=2,
+        seed=0,
+        horizon=30,
+        reward_window=10,
+        episode_end="truncated",
+        observe_time=False,
+    )
+    check_env_specs(env)
+    nxt = env.rollout(100, break_when_any_done=True)["next"]
+    assert nxt["observation"].shape == (2, 30, 4)
+    assert nxt["truncated"][:, -1].all() and not nxt["terminated"].any()
+    with pytest.raises(DrlrError, match="episode_end"):
+        make_bucket_loading_env(episode_end="never")
+    with pytest.raises(DrlrError, match="fail_cost"):
+        make_bucket_loading_env(fail_cost=-1.0)
 
 
 def test_phase_switch_latches_and_stops_the_loader():
@@ -105,9 +126,11 @@ def test_sparse_reward_formula():
     t = torch.tensor([[99], [100], [101], [150], [150], [150]])
     r_f = torch.tensor([[0.9], [0.9], [0.9], [0.95], [0.3], [0.6]])
     r_e = torch.tensor([[0.9], [0.9], [0.9], [0.98], [0.9], [0.55]])
-    r = sparse_reward(r_f, r_e, t, horizon=150, window=50)
+    r = sparse_reward(r_f, r_e, t, horizon=150, window=50)  # the paper's failure cost, 10
     # before the window, first window step, inside, success, failure (R_f < 0.5), partial
     torch.testing.assert_close(r, torch.tensor([[0.0], [0.0], [1.8], [1.93], [-10.0], [1.15]]))
+    r = sparse_reward(r_f, r_e, t, horizon=150, window=50, fail_cost=50.0)
+    torch.testing.assert_close(r[4], torch.tensor([-50.0]))
 
 
 def test_fill_reward_reads_the_payload_torque():
@@ -135,9 +158,9 @@ def _final_state(env: BucketLoadingEnv, fill: float, frac_to_end: float) -> torc
     "fill, frac, expected_reward, expected_success",
     [
         (0.95, 0.0, 1.95, True),
-        (0.3, 0.0, -10.0, False),
+        (0.3, 0.0, -50.0, False),  # failure cost: reward_window (50) by default
         (0.6, 0.4, 1.2, True),
-        (0.8, 0.6, -10.0, False),
+        (0.8, 0.6, -50.0, False),
     ],
 )
 def test_reward_on_hand_built_final_states(fill, frac, expected_reward, expected_success):
