@@ -8,6 +8,7 @@
     drlr demos record env=<task> n=10 [out=<dir> noise=0.1 quality=expert seed=0 env.<key>=...]
     drlr expert env=<task> [episodes=50 noise=0 seed=0 video=<file.mp4> env.<key>=...]
     drlr ref train env=<task> demos=<dataset> [ref=bc|td3bc out=<file> seed=0]
+    drlr bench [env=HalfCheetah-v5,open_drawer algos=sac,drlr frames=600 rounds=3 cores=0,1]
 
 Errors in the input (unknown keys, bad files, bad values) end with one line on stderr and exit
 status 2; nothing already on disk is modified. Opening a run (``eval``, ``train resume=``) never
@@ -235,6 +236,15 @@ def cmd_ref(args: Sequence[str]) -> int:
     return 0
 
 
+def cmd_bench(args: Sequence[str]) -> int:
+    from drlr.bench import DEFAULTS, bench
+
+    opts, _ = parse_pairs(args, DEFAULTS, "bench", passthrough=())
+    _, tables = bench(opts)
+    print(tables)
+    return 0
+
+
 COMMANDS: dict[str, tuple[Callable[[Sequence[str]], int], str]] = {
     "train": (
         cmd_train,
@@ -259,6 +269,10 @@ COMMANDS: dict[str, tuple[Callable[[Sequence[str]], int], str]] = {
     "ref": (
         cmd_ref,
         "train a reference policy: drlr ref train env=<task> demos=<dataset> [ref=bc|td3bc]",
+    ),
+    "bench": (
+        cmd_bench,
+        "training-loop speed against a raw-PyTorch floor: drlr bench [env=HalfCheetah-v5 algos=sac,drlr frames=600 rounds=3]",
     ),
 }
 
