@@ -35,7 +35,7 @@ from torchrl.data import (
 )
 
 from drlr import DrlrError
-from drlr.safe_io import load_pt
+from drlr.safe_io import check_minari_metadata, load_pt
 
 TRANSITION_KEYS: tuple[Any, ...] = (
     "observation",
@@ -206,6 +206,7 @@ def read_minari(path: str | os.PathLike) -> TensorDict:
     data_dir = _data_dir(path)
     if not (data_dir / "main_data.hdf5").exists():
         raise DrlrError(f"{path}: no Minari dataset here (expected {data_dir}/main_data.hdf5)")
+    check_minari_metadata(data_dir)
     try:
         episodes = list(MinariDataset(data_dir).iterate_episodes())
     except Exception as exc:  # h5py/minari raise many kinds on a damaged file

@@ -14,6 +14,7 @@ only import them when the user passes ``allow_code=true`` (:func:`require_code_a
 
 from __future__ import annotations
 
+import json
 import os
 import pickle
 import re
@@ -83,9 +84,32 @@ def is_safe_pt(path: str | os.PathLike) -> bool:
     return True
 
 
+def check_minari_metadata(data_dir: str | os.PathLike) -> None:
+    """Refuse a Minari dataset that Minari could only open by building the env it names.
+
+    Without ``observation_space`` and ``action_space`` in ``metadata.json``, Minari calls
+    ``gymnasium.make`` on the dataset's ``env_spec``, whose ``entry_point`` is any
+    ``module:callable``: opening the dataset would run code it names.
+    """
+    path = Path(data_dir) / "metadata.json"
+    try:
+        meta = json.loads(path.read_text())
+    except (OSError, ValueError) as exc:
+        raise DrlrError(
+            f"{path}: cannot read the dataset's metadata ({type(exc).__name__})"
+        ) from exc
+    missing = [k for k in ("observation_space", "action_space") if not isinstance(meta.get(k), str)]
+    if missing:
+        raise DrlrError(
+            f"{path}: no {missing[0]}; Minari would build the env the dataset names to get it "
+            "(code from the dataset), so drlr refuses it: re-record it with `drlr demos record`"
+        )
+
+
 # ------------------------------------------------------------------------ config naming code
 
 _CODE_REF = re.compile(r"^[A-Za-z_][\w]*(\.[A-Za-z_]\w*)*:[A-Za-z_][\w.\-]*$")
+_RESOLVER = re.compile(r"\$\{\s*[A-Za-z_][\w.]*\s*:")  # ${oc.env:VAR}: runs a resolver
 _CODE_KEYS = ("imports", "_target_")
 
 
@@ -93,7 +117,9 @@ def code_entries(config: Any, prefix: str = "") -> list[str]:
     """``key=value`` of every config entry that names importable code.
 
     These are ``module:attr`` strings (env factories, experts, gymnasium's ``module:id``), every
-    ``imports`` list and Hydra ``_target_``. Values are read, never resolved or imported.
+    ``imports`` list, Hydra ``_target_`` and OmegaConf resolver interpolations such as
+    ``${oc.env:VAR}`` (which would copy your environment variables into the run's config and
+    logs). Values are read, never resolved or imported.
     """
     found: list[str] = []
     if isinstance(config, Mapping):
@@ -106,7 +132,7 @@ def code_entries(config: Any, prefix: str = "") -> list[str]:
     elif isinstance(config, list | tuple):
         for i, value in enumerate(config):
             found.extend(code_entries(value, f"{prefix[:-1]}[{i}]."))
-    elif isinstance(config, str) and _CODE_REF.match(config):
+    elif isinstance(config, str) and (_CODE_REF.match(config) or _RESOLVER.search(config)):
         found.append(f"{prefix[:-1]}={config}")
     return found
 
@@ -122,8 +148,8 @@ def require_code_allowed(config: Any, source: str | os.PathLike, allow: bool) ->
     entries = code_entries(config)
     if entries and not allow:
         raise DrlrError(
-            f"{source} names code that opening it would import: {'; '.join(entries)}; drlr imports "
-            "code only from your own command line or config files: if you trust this run, pass "
-            "allow_code=true"
+            f"{source} names code that opening it would import or run: {'; '.join(entries)}; "
+            "drlr takes such entries only from your own command line or config files: if you "
+            "trust this run, pass allow_code=true"
         )
     return entries

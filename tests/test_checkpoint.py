@@ -15,6 +15,7 @@ from drlr.checkpoint import (
     save_checkpoint,
     set_rng_state,
 )
+from drlr.cli import main
 
 
 def _state(frames, **extra):
@@ -85,11 +86,12 @@ def test_latest_must_name_a_checkpoint_folder(tmp_path):
         latest_checkpoint(tmp_path / "run")
 
 
-def test_convert_rewrites_a_trusted_run_so_it_opens_safely(tmp_path):
+def test_convert_rewrites_a_trusted_run_so_it_opens_safely(tmp_path, capsys):
     ckpt = save_checkpoint(tmp_path, 7, _state(7, lr=np.float64(0.5), w=np.arange(3.0)))
     with pytest.raises(DrlrError, match=r"state.pt: refused .*scalar.*drlr convert checkpoint="):
         load_state(ckpt)
-    assert convert_run(tmp_path) == [ckpt / "state.pt"]
+    assert main(["convert", f"checkpoint={tmp_path}"]) == 0  # the `drlr convert` command
+    assert f"converted {ckpt / 'state.pt'}" in capsys.readouterr().out
     state = load_state(ckpt)
     assert state["lr"] == 0.5 and torch.equal(state["w"], torch.arange(3.0, dtype=torch.float64))
     assert convert_run(tmp_path) == []  # already safe: nothing rewritten

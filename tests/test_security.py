@@ -8,6 +8,7 @@ never created and that nothing in the run changed.
 
 from __future__ import annotations
 
+import json
 import pathlib
 import random
 import shutil
@@ -20,7 +21,7 @@ from omegaconf import OmegaConf
 
 from drlr.cli import main
 from drlr.config import compose
-from drlr.data import TRANSITION_KEYS
+from drlr.data import TRANSITION_KEYS, write_minari
 from drlr.envs import make_env
 from drlr.safe_io import code_entries
 from drlr.trainer import TrainingRun
@@ -173,6 +174,26 @@ def test_a_run_whose_config_names_code_needs_allow_code(trained, tmp_path, capsy
     assert not marker.exists() and _snapshot(run) == before
 
 
+def test_a_minari_dataset_naming_an_env_to_build_is_refused(tmp_path, capsys):
+    """Minari builds the env in ``env_spec`` (any ``module:callable``) when spaces are missing."""
+    env = make_env({"name": "Pendulum-v1", "max_episode_steps": 20}, seed=3)
+    ep = env.rollout(20, break_when_any_done=False)
+    space = env.action_spec_unbatched.space
+    env.close()
+    demos, marker = tmp_path / "demos", tmp_path / "MARKER"
+    write_minari(demos, [ep], "drlr/Pendulum-v1/test-v0", space.low, space.high)
+    meta_path = demos / "data" / "metadata.json"
+    meta = json.loads(meta_path.read_text())
+    del meta["observation_space"], meta["action_space"]
+    spec = {"id": "X-v0", "entry_point": "os:system", "kwargs": {"command": f"touch {marker}"}}
+    meta["env_spec"] = json.dumps({**spec, "additional_wrappers": []})
+    meta_path.write_text(json.dumps(meta))
+    args = [*TRAIN, f"demos.path={demos}", f"run_dir={tmp_path / 'run'}", "total_frames=200"]
+    rc = main(["train", *args])
+    _one_error_line(capsys, rc, str(meta_path), "no observation_space")
+    assert not marker.exists() and not (tmp_path / "run").exists()
+
+
 def test_shipped_configs_name_no_code_and_code_entries_are_found():
     for env in ("pendulum", "mountain_car", "bucket_loading", "open_drawer"):
         assert code_entries(OmegaConf.to_container(compose([f"env={env}"]))) == []
@@ -181,13 +202,15 @@ def test_shipped_configs_name_no_code_and_code_entries_are_found():
     cfg = {
         "env": {"name": "pkg.mod:Env-v0", "imports": ["a", "b"], "device": "cuda:0"},
         "expert": "my.experts:Expert",
-        "x": [{"_target_": "os.system"}, "http://host:80/x", "12:30"],
+        "x": [{"_target_": "os.system"}, "http://host:80/x", "12:30", "${seed}"],
+        "key": "${oc.env:WANDB_API_KEY}",
     }
     assert code_entries(cfg) == [
         "env.name=pkg.mod:Env-v0",
         "env.imports=[a,b]",
         "expert=my.experts:Expert",
         "x[0]._target_=os.system",
+        "key=${oc.env:WANDB_API_KEY}",
     ]
 
 
