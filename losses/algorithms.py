@@ -175,7 +175,7 @@ def _td3_family(
         demo_states=ctx.demo_states,
         compare_batch_size=0 if use_batch_demos else algo_cfg.get("compare_batch_size", 128),
         demos_in_loss=algo_cfg.get("demos_in_loss", True),
-        actor_q_reduction=algo_cfg.get("actor_q_reduction", "mean"),
+        actor_q_reduction=algo_cfg.get("actor_q_reduction", "min"),
         action_spec=action_spec,
         policy_noise=algo_cfg["policy_noise"],
         noise_clip=algo_cfg["noise_clip"],

@@ -7,8 +7,8 @@
 - the selection rule of :mod:`drlr.selection` applied at s_{t+1} (eq. target_est / target_est_sac):
   given the RL candidate a_rl(s_{t+1}) and mu(s_{t+1}), it returns Q'(s_{t+1}, a*(s_{t+1}));
 - the demo rows of a mixed batch (``is_demo`` True and ``index`` < 0): they serve the ``drlr`` comparison
-  (mean Q'(s', mu(s')) over the demo rows' next states) and are excluded from the loss terms by a
-  zero weight unless ``demos_in_loss`` (RLPD); weights keep the update free of host syncs;
+  (mean Q'(s', mu(s')) over the demo rows' next states) and are split off before the loss terms
+  unless ``demos_in_loss`` (RLPD), so the actor and critics run on the online rows only;
 - detached diagnostics of the last bootstrap (``bootstrap_*`` entries of the loss output).
 """
 
@@ -127,6 +127,7 @@ class BootstrapSelectionMixin:
         self.register_buffer("demo_states", demo, persistent=False)
         self.register_buffer("whitener", whitener, persistent=False)
         self._last_bootstrap: dict[str, torch.Tensor] = {}
+        self._demo_next_obs: torch.Tensor | None = None  # set by _forward_mixed for one call
 
     # -- demo rows ---------------------------------------------------------------------------------
     def _online_weight(self, tensordict: TensorDictBase) -> torch.Tensor | None:
@@ -141,61 +142,117 @@ class BootstrapSelectionMixin:
             return weights
         return online if weights is None else weights * online
 
+    # -- mixed batches -----------------------------------------------------------------------------
+    def _forward_mixed(self, tensordict: TensorDictBase, base_forward) -> TensorDictBase:
+        """Run the base loss on the rows that train; demo rows only serve the comparison.
+
+        Unless ``demos_in_loss``, the demo rows of a mixed batch are split off before the loss
+        terms (their weight there is 0, so the losses are those of the online rows alone); their
+        next states are kept for the ``drlr`` comparison. The ``td_error`` priority is written
+        back for every row of ``tensordict`` (0 on demo rows). The split is one boolean index
+        (a host sync on a GPU, free on a CPU).
+        """
+        self._demo_next_obs = None
+        online = self._online_weight(tensordict)
+        mask = None if online is None else online.bool()
+        if mask is not None and not bool(mask.all()):
+            obs_key = ("next", self.tensor_keys.observation)
+            self._demo_next_obs = tensordict.get(obs_key)[~mask]
+        if mask is not None and self._demo_next_obs is not None and not self.demos_in_loss:
+            rows = tensordict[mask]
+        else:
+            rows, mask = tensordict, None
+        try:
+            out = base_forward(rows)
+        finally:
+            self._demo_next_obs = None
+        if mask is not None:
+            priority = rows.get(self.tensor_keys.priority)
+            full = priority.new_zeros(tensordict.shape)
+            full[mask] = priority
+            tensordict.set(self.tensor_keys.priority, full)
+        self._add_diagnostics(out, self._last_target, rows)
+        return out
+
     # -- target critic -----------------------------------------------------------------------------
+    def _target_q_all(self, obs: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        """Q' of every target critic ``[N, B]``."""
+        obs_td = TensorDict({self.tensor_keys.observation: obs}, obs.shape[:-1])
+        return critic_values(self.qvalue_network, self.target_qvalue_network_params, obs_td, action)
+
     def _target_q(
         self, obs: torch.Tensor, action: torch.Tensor, heads: torch.Tensor | None
     ) -> torch.Tensor:
         """Q'(s, a): min over the twin heads, or over the random pair ``heads`` of an ensemble."""
-        obs_td = TensorDict({self.tensor_keys.observation: obs}, obs.shape[:-1])
-        q = critic_values(self.qvalue_network, self.target_qvalue_network_params, obs_td, action)
-        return min_over_heads(q, self.num_min, heads)
+        return min_over_heads(self._target_q_all(obs, action), self.num_min, heads)
 
     def _mu(self, obs: torch.Tensor) -> torch.Tensor:
         with set_exploration_type(ExplorationType.DETERMINISTIC):
             td = TensorDict({self.tensor_keys.observation: obs}, obs.shape[:-1])
             return self.reference(td).get(self.tensor_keys.action)
 
-    def _reference_side(
-        self, next_obs, q_mu, is_demo_w, heads
-    ) -> tuple[torch.Tensor | None, torch.Tensor | None]:
-        """The reference values of the rule and their weights (see :func:`select_reference`)."""
-        if self.rule in ("ibrl", "ibrl_soft"):
-            return q_mu, None
+    def _demo_side(
+        self, next_obs: torch.Tensor, heads, online: torch.Tensor | None
+    ) -> torch.Tensor:
+        """The reference values of the ``drlr`` rules: Q'(s'_j, mu(s'_j)) on demo states.
+
+        ``drlr_nearest``: the k demo states nearest to each next state (``[B, k]``); otherwise the
+        demo rows' next states (split off by :meth:`_forward_mixed`, or the rows of this batch
+        whose ``online`` weight is 0), else ``compare_batch_size`` states drawn from ``demo_states``.
+        """
         if self.rule == "drlr_nearest":
-            near = nearest_demo_states(next_obs, self.demo_states, self.k, self.whitener)
-            return self._target_q(near, self._mu(near), heads), None
-        if self.rule in DEMO_RULES and self.demo_states is not None and self.compare_batch_size > 0:
+            demo = nearest_demo_states(next_obs, self.demo_states, self.k, self.whitener)
+        elif self._demo_next_obs is not None and self._demo_next_obs.shape[0]:
+            demo = self._demo_next_obs
+        elif online is not None and bool((online == 0).any()):
+            demo = next_obs[online == 0]
+        elif self.demo_states is not None and self.compare_batch_size > 0:
             idx = torch.randint(
                 self.demo_states.shape[0], (self.compare_batch_size,), device=next_obs.device
             )
             demo = self.demo_states[idx]
-            return self._target_q(demo, self._mu(demo), heads), None
-        if is_demo_w is None:
+        else:
             raise DrlrError(
                 f"selection rule {self.rule!r} needs demo rows in the batch ('is_demo') or demo_states "
                 "with compare_batch_size > 0"
             )
-        return q_mu, is_demo_w  # demo rows of the batch: s'_j = their next states
+        return self._target_q(demo, self._mu(demo), heads)
 
     def _next_value(
         self, tensordict: TensorDictBase, next_obs: torch.Tensor, a_rl: torch.Tensor
     ) -> torch.Tensor:
-        """Q'(s_{t+1}, a*(s_{t+1})) ``[B]`` for the configured rule; records the diagnostics."""
+        """Q'(s_{t+1}, a*(s_{t+1})) ``[B]`` for the configured rule; records the diagnostics.
+
+        - ``drlr`` rules: the demo side decides first; mu's action at s_{t+1} and its target value
+          are computed only when some row takes it (on a GPU always, to avoid a host sync).
+        - ``ibrl`` rules (IBRL, ``q_agent.py``): one random pair of the ensemble selects between
+          mu and pi, and a fresh random pair evaluates the chosen action, so the max is not taken
+          under the estimator that scores it (with twin critics both pairs are the twins).
+        """
         n_heads = self.target_qvalue_network_params.batch_size[0]
         heads = random_heads(n_heads, self.num_min, next_obs.device)
-        q_rl = self._target_q(next_obs, a_rl, heads)
+        q_rl_all = self._target_q_all(next_obs, a_rl)
+        q_rl = min_over_heads(q_rl_all, self.num_min, heads)
         online = self._online_weight(tensordict)
         if self.rule == "none":
             self._record(q_rl, None, torch.zeros_like(q_rl, dtype=torch.bool), online)
             return q_rl
-        q_mu = self._target_q(next_obs, self._mu(next_obs), heads)
-        demo_w = None if online is None else 1.0 - online
-        q_ref, ref_w = self._reference_side(next_obs, q_mu, demo_w, heads)
-        use_ref, q_ref_cmp = select_reference(
-            self.rule, q_rl, q_ref, rl_weight=online, ref_weight=ref_w, beta=self.beta
-        )
+        if self.rule in DEMO_RULES:
+            q_ref = self._demo_side(next_obs, heads, online)
+            use_ref, q_ref_cmp = select_reference(
+                self.rule, q_rl, q_ref, rl_weight=online, beta=self.beta
+            )
+            self._record(q_rl, q_ref_cmp, use_ref, online)
+            if next_obs.device.type == "cpu" and not bool(use_ref.any()):
+                return q_rl
+            q_mu = self._target_q(next_obs, self._mu(next_obs), heads)
+            return torch.where(use_ref, q_mu, q_rl)
+        q_mu_all = self._target_q_all(next_obs, self._mu(next_obs))
+        q_mu = min_over_heads(q_mu_all, self.num_min, heads)
+        use_ref, q_ref_cmp = select_reference(self.rule, q_rl, q_mu, beta=self.beta)
         self._record(q_rl, q_ref_cmp, use_ref, online)
-        return torch.where(use_ref, q_mu, q_rl)
+        fresh = random_heads(n_heads, self.num_min, next_obs.device)
+        return min_over_heads(torch.where(use_ref, q_mu_all, q_rl_all), self.num_min, fresh)
 
     def _record(self, q_rl, q_ref_cmp, use_ref, online) -> None:
         """Detached means over the online rows (the rows whose targets the comparison decides)."""

@@ -154,6 +154,4 @@ class DRLRLoss(BootstrapSelectionMixin, SACLoss):
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         """SAC's losses plus the detached bootstrap diagnostics (see the class docstring)."""
-        out = super().forward(tensordict)
-        self._add_diagnostics(out, self._last_target, tensordict)
-        return out
+        return self._forward_mixed(tensordict, super().forward)

@@ -29,11 +29,13 @@ class IBRLLoss(BootstrapSelectionMixin, TD3Loss):
     with the RL candidate from the TARGET actor plus clipped smoothing noise (TD3) and a* chosen by
     ``rule`` (:mod:`drlr.selection`): ``"ibrl"`` (per-sample argmax, IBRL), ``"ibrl_soft"``
     (Boltzmann, ``beta``), or ``"drlr"`` (the paper's Ours_TD3). Q' is the min over a random pair
-    of the ``N`` target critics (RED-Q; IBRL uses N = 5) or over both twins. Time-limit truncation
-    is bootstrapped through. The actor maximises the mean (``actor_q_reduction="mean"``, RED-Q),
-    the min, or TD3's first critic (``"first"``). Actor dropout and LayerNorm critics come from
-    the networks (:class:`drlr.nets.NetConfig`); the target actor runs with dropout as in IBRL.
-    Demo rows (``is_demo``) are excluded from the loss terms unless ``demos_in_loss``.
+    of the ``N`` target critics (RED-Q; IBRL uses N = 5) or over both twins; with the IBRL rules
+    one random pair selects the action and a fresh pair evaluates it (IBRL's ``q_agent.py``).
+    Time-limit truncation is bootstrapped through. The actor maximises the min over the ensemble
+    (``actor_q_reduction="min"``, the default, as IBRL does), the mean (RED-Q) or TD3's first
+    critic (``"first"``). Actor dropout and LayerNorm critics come from the networks
+    (:class:`drlr.nets.NetConfig`); the target actor runs with dropout as in IBRL. Demo rows
+    (``is_demo``) are split off before the loss terms unless ``demos_in_loss``.
 
     Output: TD3's entries plus ``bootstrap_ref_selected``, ``bootstrap_q_ref``, ``bootstrap_q_rl``
     and ``target_value_mean`` (detached scalars); ``td_error`` ``[B]`` is written into the batch.
@@ -80,7 +82,7 @@ class IBRLLoss(BootstrapSelectionMixin, TD3Loss):
         beta: float = 10.0,
         num_min: int = 2,
         demos_in_loss: bool = True,
-        actor_q_reduction: str = "mean",
+        actor_q_reduction: str = "min",
         **td3_kwargs,
     ) -> None:
         td3_kwargs = self._base_kwargs(
@@ -159,6 +161,4 @@ class IBRLLoss(BootstrapSelectionMixin, TD3Loss):
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         """TD3's losses plus the detached bootstrap diagnostics (see the class docstring)."""
-        out = super().forward(tensordict)
-        self._add_diagnostics(out, self._last_target, tensordict)
-        return out
+        return self._forward_mixed(tensordict, super().forward)

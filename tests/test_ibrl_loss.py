@@ -49,8 +49,9 @@ def expected(loss, td, rule):
 def test_target_by_hand(rule):
     loss, td = make(rule, demos_in_loss=False), batch()
     out = loss(td)
-    y = out["target_value"]
-    torch.testing.assert_close(y, expected(loss, td, rule))
+    y = out["target_value"]  # the online rows: the demo rows are split off before the loss terms
+    online = ~td["is_demo"].squeeze(-1)
+    torch.testing.assert_close(y, expected(loss, td, rule)[online])
     assert y[0] == 0.0 and y[1] != 1.0  # terminated vs truncated
     assert td["td_error"].shape == (6,)
     for key in ("bootstrap_ref_selected", "bootstrap_q_ref", "bootstrap_q_rl", "target_value_mean"):
@@ -157,3 +158,39 @@ def test_docstring_example_runs():
     import drlr.losses.ibrl as module
 
     assert doctest.testmod(module, raise_on_error=True).attempted > 5
+
+
+FOUR_HEADS = [
+    ([1.0, 0.0], 1.0, 0.0),
+    ([0.0, 1.0], -1.0, 0.5),
+    ([0.5, 0.5], 2.0, -1.0),
+    ([-1.0, 0.5], 0.0, 1.0),
+]
+
+
+def test_ibrl_selects_with_one_pair_and_evaluates_with_a_fresh_pair():
+    """IBRL (q_agent.py): argmax over {pi, mu} under one random pair, value under another."""
+    loss = make("ibrl", heads=FOUR_HEADS)
+    td = batch()[:4]
+    s1 = td["next", "observation"]
+    with torch.no_grad():
+        a_rl = loss.actor_network.module(s1)
+    a_mu = torch.full_like(a_rl, MU)
+    q_rl = torch.stack([q_by_hand(s1, a_rl, [h]) for h in FOUR_HEADS])  # [4 heads, 4 rows]
+    q_mu = torch.stack([q_by_hand(s1, a_mu, [h]) for h in FOUR_HEADS])
+    not_term = (~td["next", "terminated"]).float().squeeze(-1)
+    reward = td["next", "reward"].squeeze(-1)
+    differs = 0
+    for seed in range(20):
+        torch.manual_seed(seed)
+        torch.randn_like(td["action"])  # the smoothing noise the loss draws first
+        select, fresh = torch.randperm(4)[:2], torch.randperm(4)[:2]
+        use_mu = q_mu[select].min(0)[0] > q_rl[select].min(0)[0]
+        chosen = torch.where(use_mu, q_mu, q_rl)
+        expected = reward + GAMMA * not_term * chosen[fresh].min(0)[0]
+        same_pair = reward + GAMMA * not_term * chosen[select].min(0)[0]
+        torch.manual_seed(seed)
+        _, meta = loss.value_loss(td.clone())
+        torch.testing.assert_close(meta["target_value"], expected)
+        differs += int(not torch.allclose(expected, same_pair))
+    assert differs >= 5  # the fresh pair changes the target: the test tells the two rules apart
