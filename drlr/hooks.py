@@ -145,13 +145,20 @@ class CollectionLogHook(TrainerHookBase):
 
 
 class RoundEndHook(StatelessHook):
-    """After an update round: stop on non-finite losses, then push weights to the workers."""
+    """After an update round: stop on non-finite losses, refresh the acting selector's cached
+    demo-side value (:meth:`drlr.selection.ActionSelector.refresh_demo_value`), then push the
+    weights (and that value) to the workers."""
 
-    def __init__(self, stepper: AlgorithmStepper, collector: BaseCollector) -> None:
+    def __init__(
+        self, stepper: AlgorithmStepper, collector: BaseCollector, policy: Any = None
+    ) -> None:
         self.stepper, self.collector = stepper, collector
+        self.refresh = getattr(policy, "refresh_demo_value", None)
 
     def __call__(self) -> None:
         self.stepper.check_finite(self._trainer.collected_frames)
+        if self.refresh is not None:
+            self.refresh()
         self.collector.update_policy_weights_()
 
     def register(self, trainer: Trainer, name: str = "round_end") -> None:

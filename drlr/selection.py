@@ -222,7 +222,8 @@ class ActionSelector(TensorDictModuleBase):
     - ``action``: the chosen action;
     - ``ref_selected`` ``[..., 1]`` bool: the reference policy acted;
     - ``q_ref`` ``[..., 1]``: the reference value compared (``drlr``: the mean of
-      Q'(s'_j, mu(s'_j)) over ``compare_batch_size`` demo states drawn at this step);
+      Q'(s'_j, mu(s'_j)) over ``compare_batch_size`` demo states, drawn and evaluated once per
+      update round by :meth:`refresh_demo_value`, at every step until its first call);
     - ``q_rl`` ``[..., 1]``: Q'(s, pi(s)).
 
     Everything it needs is a parameter or buffer inside it (actor, reference, target critic params,
@@ -270,6 +271,8 @@ class ActionSelector(TensorDictModuleBase):
         demo = demo_states if demo_states is not None else torch.zeros(0, 0)
         self.register_buffer("demo_states", demo.detach().clone())
         self.register_buffer("whitener", None if whitener is None else whitener.detach().clone())
+        # mean Q'(s'_j, mu(s'_j)) over a demo batch, refreshed once per update round (NaN: not yet)
+        self.register_buffer("demo_value", torch.full((), float("nan")))
         self.in_keys = list(
             dict.fromkeys([*rl_policy.in_keys, *reference.in_keys, observation_key])
         )
@@ -288,13 +291,31 @@ class ActionSelector(TensorDictModuleBase):
             td = TensorDict({self.observation_key: obs}, obs.shape[:-1])
             return self.reference(td).get(self.action_key)
 
+    def _demo_batch_value(self, heads: torch.Tensor | None) -> torch.Tensor:
+        """Q'(s'_j, mu(s'_j)) on ``compare_batch_size`` demo states drawn now ``[M]``."""
+        idx = torch.randint(
+            self.demo_states.shape[0], (self.compare_batch_size,), device=self.demo_states.device
+        )
+        demo = self.demo_states[idx]
+        return self._q(demo, self._mu(demo), heads)
+
+    @torch.no_grad()
+    def refresh_demo_value(self) -> None:
+        """Recompute the cached demo-side value of the ``drlr`` rules (after an update round).
+
+        The mean of Q'(s'_j, mu(s'_j)) over a demo batch changes only when the target critic
+        does, so it is computed once per update round here instead of at every env step; it is a
+        buffer, so the collector ships it to the workers with the weights. Other rules: no-op.
+        """
+        if self.rule in ("drlr", "drlr_per_sample") and self.mode == "hybrid":
+            heads = random_heads(self.critic_params.batch_size[0], self.num_min)
+            self.demo_value.copy_(self._demo_batch_value(heads).mean())
+
     def _reference_values(self, obs, a_ref, heads) -> torch.Tensor | None:
         if self.rule in ("drlr", "drlr_per_sample"):
-            idx = torch.randint(
-                self.demo_states.shape[0], (self.compare_batch_size,), device=obs.device
-            )
-            demo = self.demo_states[idx]
-            return self._q(demo, self._mu(demo), heads)
+            if not bool(torch.isnan(self.demo_value)):
+                return self.demo_value.reshape(1)
+            return self._demo_batch_value(heads)
         if self.rule == "drlr_nearest":
             near = nearest_demo_states(obs, self.demo_states, self.k, self.whitener)
             return self._q(near, self._mu(near), heads)

@@ -111,6 +111,7 @@ def _policies(
         compare_batch_size=algo_cfg.get("compare_batch_size", 128),
         **sel,
     )
+    selector.refresh_demo_value()
     evaluation = selector if eval_mode == "hybrid" else actor
     return selector, evaluation, {"rl": actor, "hybrid": selector}
 
