@@ -34,3 +34,22 @@ def describe(metrics: Mapping[str, float], episodes: int) -> str:
     """One line for the console: the reference's return, success rate and task metrics."""
     parts = [f"{k[len(PREFIX) :]} {v:.3g}" for k, v in metrics.items()]
     return f"reference policy alone over {episodes} eval episodes: " + ", ".join(parts)
+
+
+def log_reference_at_start(
+    reference: TensorDictModuleBase | None,
+    env: EnvBase,
+    episodes: int,
+    logger,
+    success_on_termination: bool = False,
+) -> dict[str, float]:
+    """Evaluate mu alone, log ``ref/*`` at step 0 and print one line; nothing without mu or episodes."""
+    if reference is None or episodes <= 0:
+        return {}
+    from tqdm.auto import tqdm
+
+    metrics = reference_metrics(reference, env, episodes, success_on_termination)
+    for key, value in metrics.items():
+        logger.log_scalar(key, value, step=0)
+    tqdm.write(f"drlr: {describe(metrics, episodes)}")
+    return metrics
