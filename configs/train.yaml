@@ -23,6 +23,7 @@ demos:
 
 reference:
   checkpoint: null          # reference policy file (drlr ref train); null = train one at start
+  eval_episodes: 5          # evaluate the reference alone before RL starts, logged as ref/* at step 0; 0 = off
 
 replay:
   capacity: null            # online replay size; null = env.task_defaults.replay_capacity, else 1e6

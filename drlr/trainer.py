@@ -47,6 +47,7 @@ from drlr.hooks import (
 )
 from drlr.loggers import make_logger
 from drlr.losses import Algorithm, BuildContext, make_algorithm
+from drlr.reference_eval import log_reference_at_start
 from drlr.updates import AlgorithmStepper
 
 DEFAULT_REPLAY_CAPACITY = 1_000_000
@@ -149,6 +150,17 @@ class TrainingRun:
         )
         self._build_data()
         self._build_trainer()
+        self.reference_eval = (
+            {}
+            if self.resume_state
+            else log_reference_at_start(
+                self.reference,
+                self.eval_env,
+                int(cfg.reference.get("eval_episodes", 5)),
+                self.logger,
+                bool(cfg.env.get("success_on_termination", False)),
+            )
+        )
         if self.resume_state is not None:
             self._restore(self.resume_state)
 
