@@ -29,6 +29,7 @@ replay:
   capacity: null            # online replay size; null = env.task_defaults.replay_capacity, else 1e6
   alpha: 0.0                # prioritisation exponent (0 = uniform sampling)
   beta: 0.4                 # importance-sampling exponent of prioritized replay
+  storage: memory           # memory (RAM, fastest) | memmap (memory-mapped files in the run dir, for buffers larger than RAM)
 
 eval:
   interval: 1500            # frames between evaluations (and at the end)

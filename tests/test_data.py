@@ -182,3 +182,28 @@ def test_replay_checkpoint_round_trip_keeps_rows_priorities_and_cursor(tmp_path,
         a.storage.get(torch.arange(len(a)))["x"], b.storage.get(torch.arange(len(b)))["x"]
     )
     assert sum(p.stat().st_size for p in (tmp_path / "ckpt").rglob("*") if p.is_file()) < 20_000
+
+
+@pytest.mark.parametrize("storage", ["memory", "memmap"])
+def test_uniform_replay_has_no_priority_trees_and_round_trips(tmp_path, pendulum_episodes, storage):
+    from drlr.data import is_prioritized
+
+    online = make_online_replay(100, 0.0, 0.4, tmp_path / "mm", storage=storage)
+    assert not is_prioritized(online)
+    online.extend(as_transitions(torch.cat(pendulum_episodes, 0)))
+    sampler = MixedSampler(online, None, batch_size=16)
+    batch = sampler.sample()
+    assert "priority_weight" not in batch.keys() and batch["index"].min() >= 0
+    batch.set("td_error", torch.rand(16))
+    sampler.update_priority(batch)  # a no-op for a uniform buffer
+    save_replay(online, tmp_path / "ckpt")
+    again = make_online_replay(100, 0.0, 0.4, tmp_path / "mm2", storage=storage)
+    load_replay(again, tmp_path / "ckpt")
+    n = len(online)
+    assert len(again) == n and again._writer.state_dict() == online._writer.state_dict()
+    assert (again.storage.get(torch.arange(n)) == online.storage.get(torch.arange(n))).all()
+
+
+def test_unknown_replay_storage_is_one_line(tmp_path):
+    with pytest.raises(DrlrError, match="unknown replay.storage 'ssd'"):
+        make_online_replay(10, 0.0, 0.4, tmp_path, storage="ssd")

@@ -40,6 +40,7 @@ TRAIN = [
     "eval.interval=200",
     "checkpoint.interval=200",
     "log_interval=100",
+    "replay.alpha=0.6",  # prioritized: the round trip covers the priority trees too
 ]
 CRAFTED = (
     "checkpoints/ckpt-0000000200/state.pt",
