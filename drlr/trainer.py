@@ -195,6 +195,7 @@ class TrainingRun:
             cfg.replay.alpha,
             cfg.replay.beta,
             self.run_dir / "replay_scratch",
+            storage=str(cfg.replay.get("storage", "memory")),
         )
         self.demo_storage = None if self.demos is None else DemoStorage(self.demos)
         if self.demo_storage is not None and prefill_size(cfg) and self.resume_state is None:
@@ -255,7 +256,9 @@ class TrainingRun:
             self.replay, bool(cfg.env.get("success_on_termination", False))
         )
         self.collection_log.register(self.trainer)
-        RoundEndHook(self.stepper, self.collector).register(self.trainer)
+        RoundEndHook(self.stepper, self.collector, self.algorithm.exploration_policy).register(
+            self.trainer
+        )
         self.eval_hook = EvalCheckpointHook(
             self.run_evaluation,
             self.save,
