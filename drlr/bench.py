@@ -415,22 +415,28 @@ def summarise(results: list[dict]) -> list[dict]:
         )
     floors = {(r["env"], r["program"]): r for r in rows if r["program"] in FLOORS}
     for row in rows:
-        floor = floors.get(
-            (row["env"], row["program"] if row["program"] in FLOORS else floor_of(row["program"]))
-        )
+        program = row["program"]
+        floor = floors.get((row["env"], program if program in FLOORS else floor_of(program)))
         row["vs_floor"] = row["steps_per_s"] / floor["steps_per_s"] if floor else None
+        row["cpu_vs_floor"] = floor["cpu_ms_per_step"] / row["cpu_ms_per_step"] if floor else None
     return rows
 
 
 def format_tables(rows: list[dict]) -> str:
+    """The speed table (``vs floor``: steps/s ratio; ``(CPU)``: the floor's CPU ms over this one's)
+    and the per-part table."""
+
+    def ratio(x: float | None) -> str:
+        return "-" if x is None else f"{x:.2f}"
+
     lines = [
-        "| env | program | env steps/s | CPU ms per env step | vs floor |",
-        "|---|---|---|---|---|",
+        "| env | program | env steps/s | CPU ms per env step | vs floor | vs floor (CPU) |",
+        "|---|---|---|---|---|---|",
     ]
     for r in rows:
-        ratio = f"{r['vs_floor']:.2f}" if r["vs_floor"] is not None else "-"
         lines.append(
-            f"| {r['env']} | {r['program']} | {r['steps_per_s']:.1f} | {r['cpu_ms_per_step']:.2f} | {ratio} |"
+            f"| {r['env']} | {r['program']} | {r['steps_per_s']:.1f} | {r['cpu_ms_per_step']:.2f} "
+            f"| {ratio(r['vs_floor'])} | {ratio(r['cpu_vs_floor'])} |"
         )
     lines += ["", "CPU ms per env step, by part:", ""]
     head = [f"{r['env']} {r['program']}" for r in rows]
