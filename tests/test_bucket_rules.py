@@ -48,3 +48,17 @@ def test_success_is_the_outcome_set_at_the_last_step_only():
         nxt = env.rollout(env.horizon, BucketLoadingExpert(), break_when_any_done=False)["next"]
     assert nxt["success"][:, -1].all() and not nxt["success"][:, :-1].any()
     assert nxt["terminated"][:, -1].all()
+
+
+def test_shipped_demos_follow_the_default_rule():
+    from drlr.data import load_demos
+    from drlr.trainer import shipped_demos
+
+    env = make_bucket_loading_env(num_envs=1, seed=0)
+    obs_shape, act_shape = env.observation_spec["observation"].shape[1:], (3,)
+    demos = load_demos(shipped_demos("bucket_loading"), obs_shape, act_shape)
+    ends = demos["next", "terminated"].squeeze(-1)
+    assert demos.shape[0] == 1500 and int(ends.sum()) == 10  # 10 episodes ending terminated
+    assert not demos["next", "truncated"].any()
+    assert (demos["next", "reward"].squeeze(-1)[ends] > 1.5).all()  # every one a success
+    assert demos["next", "observation"][ends, 4].eq(1.0).all()  # t / horizon = 1 at the end

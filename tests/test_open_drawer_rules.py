@@ -7,6 +7,7 @@ import os
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 import pytest
+import torch
 
 from drlr.envs.open_drawer_policies import POLICY_NAMES, scripted_returns
 
@@ -34,3 +35,18 @@ def test_the_original_terminate_rule_prefers_not_succeeding():
     out = scripted_returns(success_rule="terminate", names=("open_fully", "open_0.3"))
     assert out["open_fully"]["success"] == 1.0 and out["open_fully"]["length"] < 400
     assert out["open_0.3"]["return"] > 2 * out["open_fully"]["return"]
+
+
+def test_shipped_demos_hold_the_drawer_open_to_the_episode_end():
+    from drlr.data import load_demos
+    from drlr.trainer import shipped_demos
+
+    demos = load_demos(shipped_demos("open_drawer"), (23,), (9,))
+    assert demos.shape[0] == 30 * 500 and not demos["next", "terminated"].any()
+    last = demos["next", "truncated"].squeeze(-1)
+    assert int(last.sum()) == 30
+    opening = demos["next", "observation"][:, 21]
+    peak = torch.zeros(30).scatter_reduce(0, demos["episode"], opening, "amax")
+    assert (peak > 0.39).all()  # every episode succeeded
+    final = opening[last]  # the noisy expert holds it open to the end (one slipped to 0.33 m)
+    assert (final > 0.3).all() and final.mean() > 0.39
