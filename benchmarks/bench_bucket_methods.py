@@ -16,7 +16,6 @@ import time
 from pathlib import Path
 
 from drlr.config import compose
-from drlr.inference import evaluate_checkpoint
 from drlr.trainer import train
 
 
@@ -36,8 +35,7 @@ def run(algo: str, seed: int, frames: int, root: Path) -> dict:
     ]
     t0 = time.perf_counter()
     result = train(compose(overrides))
-    hybrid, _ = evaluate_checkpoint(str(run_dir), 10, policy="hybrid")
-    return {"result": result, "hybrid": hybrid, "seconds": time.perf_counter() - t0}
+    return {"result": result, "seconds": time.perf_counter() - t0}
 
 
 def main() -> None:
@@ -53,9 +51,9 @@ def main() -> None:
                 ev, r = out["result"]["eval"], out["result"]
                 print(
                     f"{algo:9s} seed {seed}: {args.frames} frames in {out['seconds']:.0f}s | RL policy: return "
-                    f"{ev['eval/return']:.1f}, fill {ev['eval/fill_rate']:.3f}, success {ev['eval/success']:.2f} | "
-                    f"hybrid: return {out['hybrid']['return']:.1f}, fill {out['hybrid']['fill_rate']:.3f}, "
-                    f"success {out['hybrid']['success']:.2f} | training episodes succeeded "
+                    f"{ev['eval/rl/return']:.1f}, fill {ev['eval/rl/fill_rate']:.3f}, success {ev['eval/rl/success']:.2f} | "
+                    f"hybrid: return {ev['eval/hybrid/return']:.1f}, fill {ev['eval/hybrid/fill_rate']:.3f}, "
+                    f"success {ev['eval/hybrid/success']:.2f} | training episodes succeeded "
                     f"{r['train_successes']}/{r['train_episodes']}",
                     flush=True,
                 )

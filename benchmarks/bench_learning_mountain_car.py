@@ -2,7 +2,7 @@
 
 Records ``--demos`` scripted-expert episodes, then trains ``drlr`` and ``sac`` with the same seeds and
 frame budget through the trainer's public API and prints, per seed, the evaluation success rate and
-return of the RL policy alone (``eval_policy=rl``: what DRLR deploys) and the wall time. Run::
+return of the RL policy alone (``eval/rl/*``: what DRLR deploys) and the wall time. Run::
 
     python benchmarks/bench_learning_mountain_car.py --frames 20000 --seeds 10 11 12
 """
@@ -50,12 +50,12 @@ def main() -> None:
     root = Path(tempfile.mkdtemp(prefix="drlr-bench-mc-"))
     env_cfg = OmegaConf.to_container(compose(["env=mountain_car"]).env, resolve=True)
     demos, _ = record_demos(env_cfg, args.demos, root / "demos", seed=0)
-    drlr_extra = [f"demos.path={demos}", "demos.prefill_replay=128", "algo.eval_policy=rl"]
+    drlr_extra = [f"demos.path={demos}", "demos.prefill_replay=128"]
     for seed in args.seeds:
         for algo, extra in (("drlr", drlr_extra), ("sac", [])):
             m = run(algo, seed, args.frames, root, extra)
             print(
-                f"{algo:5s} seed {seed}: success {m['eval/success']:.2f} return {m['eval/return']:7.1f} "
+                f"{algo:5s} seed {seed}: success {m['eval/rl/success']:.2f} return {m['eval/rl/return']:7.1f} "
                 f"({args.frames} frames, {m['seconds']:.0f} s)",
                 flush=True,
             )

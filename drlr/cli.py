@@ -96,10 +96,15 @@ def cmd_train(args: Sequence[str]) -> int:
     run = TrainingRun(cfg, resume=cfg.get("resume"))
     print(f"drlr: run directory {run.run_dir}", flush=True)
     result = run.train()
-    from drlr.evaluation import format_metrics
+    from drlr.evaluation import format_evaluations
 
-    last = format_metrics(result["eval"]) if result["eval"] else "none (eval.interval=0)"
-    print(f"drlr: finished at {result['frames']} frames; last evaluation: {last}")
+    print(f"drlr: finished at {result['frames']} frames; last evaluation:")
+    if not result["eval"]:
+        print("  none (eval.interval=0)")
+    for line in format_evaluations(result["eval"]):
+        name = line.split(":", 1)[0]
+        what = "the RL policy alone" if name == "rl" else "the action selector (pi or mu)"
+        print(f"  {line}   <- {what}")
     if result["train_episodes"] and result["train_successes"] is not None:
         print(
             f"drlr: {result['train_successes']} of {result['train_episodes']} training episodes "
@@ -110,7 +115,7 @@ def cmd_train(args: Sequence[str]) -> int:
 
 
 def cmd_eval(args: Sequence[str]) -> int:
-    from drlr.evaluation import format_metrics
+    from drlr.evaluation import format_evaluations
     from drlr.inference import evaluate_checkpoint
 
     opts, env_overrides = parse_pairs(
@@ -137,9 +142,11 @@ def cmd_eval(args: Sequence[str]) -> int:
     metrics, video = evaluate_checkpoint(
         str(opts["checkpoint"]), int(opts["episodes"]), opts["video"], opts["policy"], opts["seed"]
     )
-    print(format_metrics(metrics))
-    if video:
-        print(f"drlr: video written to {video}")
+    print(f"drlr: checkpoint at {metrics.pop('frames')} frames, {opts['episodes']} episodes")
+    for line in format_evaluations(metrics, prefix=""):
+        print(line)
+    for path in video or ():
+        print(f"drlr: video written to {path}")
     return 0
 
 

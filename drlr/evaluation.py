@@ -4,7 +4,9 @@ A policy is run for ``episodes`` complete episodes on a fresh, seeded environmen
 deterministic exploration (the SAC mean action; no TD3 noise). Success is read from the env's
 ``success`` entry when it has one, else (``success_on_termination``) from ``terminated``; task
 metrics (``env.task_metrics``, e.g. ``fill_rate``) are averaged over episode ends. Videos are
-written as mp4 (imageio + ffmpeg) from the env's ``render()``.
+written as mp4 (imageio + ffmpeg) from the env's ``render()``. :func:`evaluate_policies` is the
+protocol every method shares: the RL policy alone (``rl``, what is deployed) and, for methods with
+a reference policy, the action selector (``hybrid``), from the same initial states.
 """
 
 from __future__ import annotations
@@ -99,6 +101,51 @@ def evaluate(
     keys = {k for m in per_episode for k in m}
     metrics = {k: float(np.mean([m[k] for m in per_episode if k in m])) for k in sorted(keys)}
     return metrics, rollouts
+
+
+def evaluate_policies(
+    policies: Mapping[str, TensorDictModuleBase],
+    env: EnvBase,
+    episodes: int,
+    *,
+    seed: int | None = None,
+    success_on_termination: bool = False,
+    video_path: str | os.PathLike | None = None,
+    max_steps: int | None = None,
+) -> dict[str, tuple[dict[str, float], list[TensorDictBase]]]:
+    """One evaluation protocol for every method: each named policy runs :func:`evaluate`.
+
+    ``policies`` is ``{"rl": pi}`` for methods without a reference, ``{"rl": pi, "hybrid":
+    selector}`` for those with one (``Algorithm.extras["eval_policies"]``). With ``seed``, the env
+    is re-seeded before each policy, so every policy starts from the same initial states. A video
+    of each policy's first episode goes to ``<video_path stem>-<name>.mp4``.
+    """
+    results = {}
+    for name, policy in policies.items():
+        if seed is not None:
+            env.set_seed(seed)
+        video = None
+        if video_path is not None:
+            video = Path(video_path).with_name(f"{Path(video_path).stem}-{name}.mp4")
+        results[name] = evaluate(
+            policy,
+            env,
+            episodes,
+            success_on_termination=success_on_termination,
+            video_path=video,
+            max_steps=max_steps,
+        )
+    return results
+
+
+def format_evaluations(metrics: Mapping[str, Any], prefix: str = "eval/") -> list[str]:
+    """One line per policy, ``rl: return=.. success=..``, from ``<prefix><policy>/<metric>`` entries."""
+    groups: dict[str, dict[str, Any]] = {}
+    for key, value in metrics.items():
+        if key.startswith(prefix) and "/" in key[len(prefix) :]:
+            name, metric = key[len(prefix) :].split("/", 1)
+            groups.setdefault(name, {})[metric] = value
+    return [f"{name}: {format_metrics(m)}" for name, m in groups.items()]
 
 
 def format_metrics(metrics: Mapping[str, Any]) -> str:

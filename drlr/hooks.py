@@ -202,7 +202,7 @@ class EvalCheckpointHook(StatelessHook):
         if self.eval_interval and (frames - self.last_eval >= self.eval_interval or done):
             self.last_eval = frames
             metrics = self.evaluate(frames)
-            self.last_eval_return = metrics.get("eval/return")
+            self.last_eval_return = metrics.get("eval/rl/return")
         if self.ckpt_interval and (frames - self.last_ckpt >= self.ckpt_interval or done):
             self.last_ckpt = frames
             self.checkpoint(frames)

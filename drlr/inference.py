@@ -10,7 +10,7 @@ from omegaconf import OmegaConf
 from drlr import DrlrError
 from drlr.checkpoint import latest_checkpoint, load_state
 from drlr.envs import make_env
-from drlr.evaluation import evaluate
+from drlr.evaluation import evaluate_policies
 from drlr.losses import Algorithm
 from drlr.trainer import build_algorithm, load_run_demos, plain, run_reference, seed_everything
 
@@ -38,17 +38,21 @@ def evaluate_checkpoint(
     video: bool | str = False,
     policy: str | None = None,
     seed: int | None = None,
-) -> tuple[dict[str, float], Path | None]:
-    """Evaluation metrics of a checkpoint (and the video path when ``video`` is set)."""
+) -> tuple[dict[str, Any], Path | None]:
+    """Evaluation metrics of a checkpoint (and the video path when ``video`` is set).
+
+    Every policy of the method is evaluated from the same initial states (``rl``, and ``hybrid``
+    for methods with a reference; :func:`drlr.evaluation.evaluate_policies`), or only ``policy``.
+    Returns ``{"frames": N, "<policy>/<metric>": value, ...}``.
+    """
     algorithm, cfg, ckpt, state = load_agent(checkpoint)
-    acting = algorithm.eval_policy
+    policies = algorithm.extras.get("eval_policies", {"rl": algorithm.eval_policy})
     if policy is not None:
-        policies = algorithm.extras.get("eval_policies", {"rl": algorithm.eval_policy})
         if policy not in policies:
             raise DrlrError(
                 f"policy={policy} is not available for algo={cfg.algo.name}: choose {', '.join(policies)}"
             )
-        acting = policies[policy]
+        policies = {policy: policies[policy]}
     seed = int(cfg.seed) + 20_000 if seed is None else int(seed)
     seed_everything(seed)
     video_path = None
@@ -60,14 +64,20 @@ def evaluate_checkpoint(
         )
     env = make_env(plain(cfg.env), seed=seed, render=video_path is not None)
     try:
-        metrics, _ = evaluate(
-            acting,
+        results = evaluate_policies(
+            policies,
             env,
             episodes,
+            seed=seed,
             success_on_termination=bool(cfg.env.get("success_on_termination", False)),
             video_path=video_path,
         )
     finally:
         env.close()
-    metrics = {"frames": state["frames"], **metrics}
-    return metrics, video_path
+    metrics: dict[str, Any] = {"frames": state["frames"]}
+    for name, (m, _) in results.items():
+        metrics.update({f"{name}/{k}": v for k, v in m.items()})
+    videos = None
+    if video_path is not None:
+        videos = [video_path.with_name(f"{video_path.stem}-{name}.mp4") for name in results]
+    return metrics, videos

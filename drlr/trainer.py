@@ -36,7 +36,7 @@ from drlr.data import (
     save_replay,
 )
 from drlr.envs import EnvFactory, make_env
-from drlr.evaluation import evaluate
+from drlr.evaluation import evaluate_policies
 from drlr.hooks import (
     CollectionLogHook,
     EvalCheckpointHook,
@@ -275,34 +275,38 @@ class TrainingRun:
     # ------------------------------------------------------------------------- evaluation, diag
 
     def run_evaluation(self, frames: int) -> dict[str, float]:
+        """Evaluate every policy of the method (``rl``, and ``hybrid`` with a reference) from the
+        same initial states; logs ``eval/<policy>/<metric>``."""
         cfg = self.cfg
         video = self.run_dir / "videos" / f"eval-{frames:010d}.mp4" if cfg.eval.video else None
-        metrics, rollouts = evaluate(
-            self.algorithm.eval_policy,
+        results = evaluate_policies(
+            self.algorithm.extras["eval_policies"],
             self.eval_env,
             int(cfg.eval.episodes),
+            seed=int(cfg.seed) + 10_000,
             success_on_termination=bool(cfg.env.get("success_on_termination", False)),
             video_path=video,
         )
-        out = {f"eval/{k}": v for k, v in metrics.items()}
-        out.update(self._evaluation_diagnostics(rollouts))
+        out: dict[str, float] = {}
+        for name, (metrics, rollouts) in results.items():
+            out.update({f"eval/{name}/{k}": v for k, v in metrics.items()})
+            out[f"eval/{name}/q_return_bias"] = self._q_return_bias(rollouts)
         for k, v in out.items():
             self.logger.log_scalar(k, v, step=frames)
-        if video is not None:
-            self.logger.log_video_file("eval/video", video, step=frames)
+        for name in results if video is not None else ():
+            self.logger.log_video_file(
+                f"eval/{name}/video", video.with_name(f"{video.stem}-{name}.mp4"), step=frames
+            )
         self.last_eval = out
         return out
 
-    def _evaluation_diagnostics(self, rollouts) -> dict[str, float]:
-        try:
-            from drlr.diagnostics import q_return_bias
-        except ImportError:
-            return {}
-        bias = [
-            float(q_return_bias(self.algorithm.loss, r, float(self.cfg.algo.gamma)))
-            for r in rollouts
-        ]
-        return {"eval/q_return_bias": float(np.mean(bias))}
+    def _q_return_bias(self, rollouts) -> float:
+        from drlr.diagnostics import q_return_bias
+
+        gamma = float(self.cfg.algo.gamma)
+        return float(
+            np.mean([float(q_return_bias(self.algorithm.loss, r, gamma)) for r in rollouts])
+        )
 
     def diagnostics(self) -> dict[str, Any]:
         try:

@@ -12,7 +12,7 @@ the :class:`~drlr.losses.factory.BuildContext` (reference policy, demo states, t
 - ``rlpd``: :class:`DRLRLoss` with no selection, 50/50 demo/online batches trained on, N LayerNorm
   critics, target min over a random pair, actor on the mean of all critics.
 
-The selection keys (``rule``, ``beta``, ``k``, ``metric``, ``compare_batch_size``, ``eval_policy``)
+The selection keys (``rule``, ``beta``, ``k``, ``metric``, ``compare_batch_size``)
 configure both the loss and the acting :class:`~drlr.selection.ActionSelector`.
 """
 
@@ -42,7 +42,6 @@ from drlr.losses.ibrl import IBRLLoss
 from drlr.nets import make_critic, make_deterministic_actor, make_sac_actor
 from drlr.selection import (
     DEMO_RULES,
-    EVAL_MODES,
     METRICS,
     ActionSelector,
     InferenceMode,
@@ -92,14 +91,12 @@ def _critics(algo_cfg: Mapping[str, Any], obs_dim: int, act_dim: int, default_n:
 def _policies(
     algo_cfg, loss, rl_policy, actor, ctx, sel
 ) -> tuple[TensorDictModuleBase, TensorDictModuleBase, dict[str, TensorDictModuleBase]]:
-    """Exploration and evaluation policies, and every policy evaluation may use by name.
+    """Exploration policy, the RL policy evaluated alone, and every policy evaluation runs.
 
-    The selector (``hybrid``) or the RL policy alone (``rl``); under deterministic exploration the
-    selector adds no exploration noise, so it doubles as the hybrid evaluation policy.
+    Every method is evaluated by the same protocol (:func:`drlr.evaluation.evaluate_policies`):
+    ``rl`` (pi's deterministic action: what is deployed) and, with a reference policy, ``hybrid``
+    (the selector under deterministic exploration, which adds no noise: IBRL's evaluation).
     """
-    eval_mode = algo_cfg.get("eval_policy", "rl")
-    if eval_mode not in EVAL_MODES:
-        raise DrlrError(f"unknown eval_policy {eval_mode!r}: choose one of {list(EVAL_MODES)}")
     if sel["rule"] == "none":
         return rl_policy, actor, {"rl": actor}
     selector = ActionSelector(
@@ -112,8 +109,7 @@ def _policies(
         **sel,
     )
     selector.refresh_demo_value()
-    evaluation = selector if eval_mode == "hybrid" else actor
-    return selector, evaluation, {"rl": actor, "hybrid": selector}
+    return selector, actor, {"rl": actor, "hybrid": selector}
 
 
 def _target_entropy(algo_cfg: Mapping[str, Any], act_dim: int) -> float | str:

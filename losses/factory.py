@@ -6,7 +6,8 @@ An :class:`Algorithm` is everything the trainer needs from a method:
   ``td_error`` priority into the batch);
 - ``exploration_policy``: what acts in the collector workers (the SAC actor, the TD3 actor with
   Gaussian noise, or an action selector that also holds the reference policy and target critic);
-- ``eval_policy``: what acts in evaluation, under deterministic exploration;
+- ``eval_policy``: the RL policy alone under deterministic exploration (what is deployed); every
+  policy evaluation runs is in ``extras["eval_policies"]`` (``rl``, and ``hybrid`` with a reference);
 - ``optimizers``: one :class:`OptimizerGroup` per set of loss terms, each stepped every
   ``interval`` gradient steps (TD3-style delayed actor updates);
 - ``tau``: the target networks' soft-update rate, applied after every gradient step by

@@ -41,7 +41,8 @@ def test_train_resume_eval_and_bad_input(tmp_path):
     assert res.returncode == 0, res.stderr[-2000:]
     assert f"run directory {run}" in res.stdout and "checkpoint" in res.stdout
     assert (run / "checkpoints" / "latest").read_text() == "ckpt-0000000600"
-    assert _csv(run / "metrics" / "scalars" / "eval" / "return.csv")[-1][0] == 600
+    assert _csv(run / "metrics" / "scalars" / "eval" / "rl" / "return.csv")[-1][0] == 600
+    assert "rl: " in res.stdout and "<- the RL policy alone" in res.stdout
     offline = sorted((run / "wandb").glob("offline-run-*"))
     assert len(offline) == 1 and any(offline[0].glob("*.wandb"))
 
@@ -58,7 +59,8 @@ def test_train_resume_eval_and_bad_input(tmp_path):
     res = run_cli("eval", f"checkpoint={run}", "episodes=2", cwd=tmp_path)
     assert res.returncode == 0, res.stderr[-2000:]
     assert (
-        "frames=900" in res.stdout
+        "checkpoint at 900 frames" in res.stdout
+        and "rl: " in res.stdout
         and "return=" in res.stdout
         and "episode_length=200" in res.stdout
     )

@@ -40,3 +40,27 @@ def test_video_of_the_first_episode(tmp_path):
     evaluate(zero, env, 2, video_path=tmp_path / "v.mp4")
     frames = imageio.mimread(tmp_path / "v.mp4")
     assert len(frames) == 16 and frames[0].ndim == 3  # reset frame + 15 steps
+
+
+def test_every_policy_starts_from_the_same_states_and_lines_per_policy():
+    from drlr.evaluation import evaluate_policies, format_evaluations
+
+    env = make_env({"name": "Pendulum-v1", "max_episode_steps": 5}, seed=0)
+
+    def const(value):
+        return TensorDictModule(
+            lambda o: torch.full((*o.shape[:-1], 1), value),
+            in_keys=["observation"],
+            out_keys=["action"],
+        )
+
+    results = evaluate_policies({"rl": const(0.0), "hybrid": const(2.0)}, env, 2, seed=7)
+    (rl, rl_rollouts), (hy, hy_rollouts) = results["rl"], results["hybrid"]
+    for a, b in zip(rl_rollouts, hy_rollouts, strict=True):
+        assert torch.equal(a["observation"][0], b["observation"][0])  # same initial states
+    assert not torch.equal(rl_rollouts[0]["observation"][-1], hy_rollouts[0]["observation"][-1])
+    assert not torch.equal(rl_rollouts[0]["observation"][0], rl_rollouts[1]["observation"][0])
+    logged = {f"eval/{n}/{k}": v for n, (m, _) in results.items() for k, v in m.items()}
+    lines = format_evaluations(logged)
+    assert [line.split(":")[0] for line in lines] == ["rl", "hybrid"]
+    assert f"return={rl['return']:.4g}" in lines[0] and f"return={hy['return']:.4g}" in lines[1]

@@ -63,7 +63,6 @@ def test_drlr_reaches_the_flag_where_sac_does_not(mountain_car_demos, tmp_path):
         "demos.prefill_replay=128",
         "algo.demo_batch_size=64",
         "algo.compare_batch_size=32",
-        "algo.eval_policy=hybrid",
         "ref.steps=500",
         "ref.lr=3e-3",
         "ref.net.hidden=[32,32]",
@@ -71,13 +70,13 @@ def test_drlr_reaches_the_flag_where_sac_does_not(mountain_car_demos, tmp_path):
     sac = run("sac", tmp_path)
     d, s = drlr["eval"], sac["eval"]
     print(
-        f"MountainCar, 1600 frames, seed 0: DRLR eval success {d['eval/success']:.2f} return "
-        f"{d['eval/return']:.1f}, {drlr['train_successes']}/{drlr['train_episodes']} training episodes "
-        f"at the flag; SAC eval success {s['eval/success']:.2f} return {s['eval/return']:.1f}, "
+        f"MountainCar, 1600 frames, seed 0: DRLR hybrid eval success {d['eval/hybrid/success']:.2f} return "
+        f"{d['eval/hybrid/return']:.1f}, {drlr['train_successes']}/{drlr['train_episodes']} training episodes "
+        f"at the flag; SAC eval success {s['eval/rl/success']:.2f} return {s['eval/rl/return']:.1f}, "
         f"{sac['train_successes']}/{sac['train_episodes']} training episodes at the flag"
     )
-    assert d["eval/success"] == 1.0 and d["eval/return"] > 80
-    assert s["eval/success"] == 0.0 and s["eval/return"] < 10
+    assert d["eval/hybrid/success"] == 1.0 and d["eval/hybrid/return"] > 80
+    assert s["eval/rl/success"] == 0.0 and s["eval/rl/return"] < 10
     # exploration: once updates start, DRLR's behaviour policy reaches the flag, SAC's never does
     assert drlr["train_successes"] >= 1 and sac["train_successes"] == 0
 
@@ -103,7 +102,7 @@ def test_long_run_the_rl_policy_alone_reaches_the_flag(mountain_car_demos, tmp_p
     for name, r in (("drlr", drlr), ("sac", sac)):
         print(
             f"{name} seed {seed}: {r['train_successes']}/{r['train_episodes']} training episodes at the flag, "
-            f"eval success {r['eval']['eval/success']}, eval return {r['eval']['eval/return']:.1f}"
+            f"eval success {r['eval']['eval/rl/success']}, eval return {r['eval']['eval/rl/return']:.1f}"
         )
-    assert drlr["eval"]["eval/success"] >= 0.8
+    assert drlr["eval"]["eval/rl/success"] >= 0.8
     assert drlr["train_successes"] > sac["train_successes"]

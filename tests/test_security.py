@@ -98,6 +98,10 @@ def trained(tmp_path_factory):
     )
     result = run.train()
     assert result["frames"] == 200 and (root / "run" / "reference.pt").exists()
+    # one evaluation protocol: the RL policy alone and the selector, both logged
+    assert {"eval/rl/return", "eval/hybrid/return", "eval/hybrid/q_return_bias"} <= set(
+        result["eval"]
+    )
     n = len(run.replay)
     live = {
         "loss": _tensors(run.algorithm.loss.state_dict()),
@@ -239,4 +243,4 @@ def test_round_trip_train_checkpoint_resume_eval_is_bitwise(trained, tmp_path, c
     assert torch.equal(torch.get_rng_state(), saved["rng"]["torch"])
     assert resumed.train()["frames"] == 300
     assert main(["eval", f"checkpoint={run}", "episodes=1"]) == 0
-    assert "frames=300" in capsys.readouterr().out
+    assert "checkpoint at 300 frames" in capsys.readouterr().out

@@ -28,7 +28,6 @@ k: 5                       # drlr_nearest: number of nearest demo states per sta
 metric: euclidean          # drlr_nearest distance: euclidean | mahalanobis (demo Gaussian)
 ridge: 1.0e-3              # ridge added to the demo covariance (relative to its mean variance)
 compare_batch_size: 128    # demo states drawn per acting step (and per update if demo_batch_size=0)
-eval_policy: rl            # evaluation acts with: rl (pi's mean, what is deployed) | hybrid (selector)
 actor_net:                 # policy network (authors' code: 256-256 ReLU)
   hidden: [256, 256]
   activation: ReLU

@@ -27,7 +27,6 @@ k: 5                       # drlr_nearest: number of nearest demo states per sta
 metric: euclidean          # drlr_nearest distance: euclidean | mahalanobis (demo Gaussian)
 ridge: 1.0e-3              # ridge added to the demo covariance (relative to its mean variance)
 compare_batch_size: 128    # demo states drawn per acting step / update for the drlr rules
-eval_policy: hybrid        # evaluation acts with the selector, as IBRL does (rl | hybrid)
 actor_net:                 # policy network; IBRL uses actor dropout (paper Appendix table: 0.1)
   hidden: [256, 256]
   activation: ReLU

@@ -21,7 +21,6 @@ demos_in_loss: true        # demo rows train the critic and actor (RLPD)
 grad_clip: null            # gradient-norm clip per optimiser (RLPD: none)
 uses_reference: false      # no reference policy (RLPD learns from the demo rows directly)
 rule: none                 # no selection: the RL policy acts and bootstraps
-eval_policy: rl            # evaluation acts with pi's mean
 actor_net:                 # policy network
   hidden: [256, 256]
   activation: ReLU
