@@ -10,7 +10,7 @@ defaults:
 
 seed: 0                     # seeds torch, numpy, python, the collector's envs (+ worker index)
 total_frames: 3000          # env frames to collect in the whole run (20 bucket-loading episodes)
-init_random_frames: 600     # first frames from a uniform random policy; no updates before them
+init_random_frames: null   # first frames from a uniform random policy (no updates before them); null = the algo's init_random_frames
 run_dir: null               # where logs and checkpoints go; null = runs/<env>-<algo>-s<seed>-<time>
 resume: null                # a run dir to continue (same run id, same step counter)
 log_interval: 1000          # frames between two logs of the same training metric

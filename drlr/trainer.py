@@ -78,6 +78,12 @@ def prefill_size(cfg: DictConfig) -> int:
     return int(cfg.algo.get("prefill_replay", 0) if n is None else n)
 
 
+def random_frames(cfg: DictConfig) -> int:
+    """Uniform-random warm-up frames: ``init_random_frames``, else the algo's (0 with a reference)."""
+    n = cfg.init_random_frames
+    return int(cfg.algo.get("init_random_frames", 600) if n is None else n)
+
+
 def needs_demos(cfg: DictConfig) -> bool:
     algo = cfg.algo
     return bool(
@@ -221,7 +227,7 @@ class TrainingRun:
             env_fn,
             self.algorithm.exploration_policy,
             total_frames=int(cfg.total_frames) - done,
-            init_random_frames=max(0, int(cfg.init_random_frames) - done),
+            init_random_frames=max(0, random_frames(cfg) - done),
         )
         self.collector.set_seed(int(cfg.seed) + done)
         run_id = None if self.resume_state is None else self.resume_state.get("wandb_id")

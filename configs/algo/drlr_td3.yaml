@@ -12,6 +12,7 @@ num_qvalue_nets: 5         # RED-Q ensemble size (paper Appendix table)
 num_min: 2                 # target = min over a random pair of the ensemble (RED-Q, IBRL)
 loss_function: l2          # critic regression loss
 actor_q_reduction: min     # actor maximises the min over the ensemble, as IBRL does (min | mean | first)
+init_random_frames: 0      # no uniform-random warm-up: the selector acts from the first step (authors' code)
 utd: 5                     # critic updates per env frame (paper Appendix table)
 actor_update_interval: 5   # one actor update per env frame (IBRL: 5 critic updates, 1 actor update)
 batch_size: 128            # online replay rows per gradient step (paper Appendix table)

@@ -13,6 +13,7 @@ num_qvalue_nets: 2         # twin critics, target = min over them
 num_min: 2                 # target = min over a random subset of this many critics (all if fewer)
 loss_function: l2          # critic regression loss (eq. crtic_update: squared error)
 actor_q_reduction: min     # actor maximises the min over critics (min | mean)
+init_random_frames: 0      # no uniform-random warm-up: the selector acts from the first step (authors' code)
 utd: 1                     # gradient steps per env frame (paper: UTD 1)
 actor_update_interval: 1   # actor and temperature updated every k critic steps
 batch_size: 128            # online replay rows per gradient step (paper Appendix table)

@@ -13,6 +13,7 @@ num_qvalue_nets: 10        # critic ensemble size (RLPD)
 num_min: 2                 # target = min over a random pair of the ensemble (RLPD)
 loss_function: l2          # critic regression loss
 actor_q_reduction: mean    # actor maximises the mean over all critics (RLPD)
+init_random_frames: 600    # uniform-random frames before the first update
 utd: 20                    # gradient steps per env frame (RLPD: 20; lower it on a CPU)
 actor_update_interval: 20  # one actor and temperature update per env frame (RLPD)
 batch_size: 128            # online rows per gradient step (RLPD: 256 in all, half online)

@@ -10,6 +10,7 @@ fixed_alpha: null      # keep the temperature fixed; null = the env's task_defau
 target_entropy: auto   # target entropy of the learned temperature; auto = -|A|
 num_qvalue_nets: 2     # twin critics, target = min over them
 loss_function: l2      # critic regression loss (l2 | smooth_l1 | l1)
+init_random_frames: 600    # uniform-random frames before the first update
 utd: 1                 # gradient steps per collected env frame (update-to-data ratio)
 batch_size: 128        # online replay rows per gradient step
 demo_batch_size: 0     # demo rows per gradient step (0: demos are not sampled)

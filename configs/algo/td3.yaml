@@ -10,6 +10,7 @@ noise_clip: 0.5            # clip of the target-policy smoothing noise
 actor_update_interval: 2   # actor (and its target) updated every k critic steps
 num_qvalue_nets: 2         # twin critics
 loss_function: l2          # critic regression loss
+init_random_frames: 600    # uniform-random frames before the first update
 utd: 1                     # gradient steps per collected env frame
 batch_size: 128            # online replay rows per gradient step
 demo_batch_size: 0         # demo rows per gradient step
