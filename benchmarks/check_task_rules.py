@@ -14,7 +14,8 @@ the order the task implies (docs/envs/open_drawer.md "Episode rule", docs/envs/b
     MUJOCO_GL=egl python benchmarks/check_task_rules.py [--drawer-episodes 2] [--bucket-episodes 200]
         [--fqe-steps 20000] [--skip-drawer] [--skip-bucket] [--skip-bias]
 
-About 4 minutes on one core of the 2-core development machine.
+About 2.5 minutes of CPU time on one core (7 minutes of wall time on the shared 2-core
+development machine); the Q-return bias is most of it.
 """
 
 from __future__ import annotations
