@@ -60,3 +60,45 @@ def test_per_member_inputs_and_nested_batches():
 def test_unsupported_structure_falls_back():
     critic = make_critic(3, 2, NetConfig(hidden=(4,), dropout=0.1))
     assert stacked_critic(critic) is None
+
+
+def _train_sac(monkeypatch, fast: bool, steps: int = 15):
+    from importlib.resources import files
+
+    import yaml
+    from torchrl.data import Bounded
+
+    import drlr.losses.bootstrap as bootstrap
+    import drlr.selection as selection
+    from drlr.data import MixedSampler, as_transitions, make_online_replay, transitions
+    from drlr.losses import make_algorithm
+    from drlr.updates import AlgorithmStepper
+
+    if not fast:  # the vmap path TorchRL uses, for comparison
+        monkeypatch.setattr(bootstrap, "stacked_critic", lambda critic: None)
+        monkeypatch.setattr(selection, "stacked_critic", lambda critic: None)
+    spec = Bounded(-torch.ones(2), torch.ones(2), (2,))
+    cfg = yaml.safe_load((files("drlr.configs") / "algo" / "sac.yaml").read_text())
+    cfg.update(actor_net={"hidden": [16]}, critic_net={"hidden": [16, 16]})
+    torch.manual_seed(0)
+    algo = make_algorithm(cfg, 3, spec)
+    done = torch.zeros(64, dtype=torch.bool)
+    data = transitions(
+        torch.randn(64, 3), spec.rand((64,)), torch.randn(64), torch.randn(64, 3), done, done, False
+    )
+    replay = make_online_replay(64, 0.0, 0.4, None, storage="memory")
+    replay.extend(as_transitions(data))
+    sampler = MixedSampler(replay, None, batch_size=32)
+    stepper = AlgorithmStepper(algo, sampler, 1.0, False)
+    for _ in range(steps):
+        stepper.step(None, sampler.sample())
+    monkeypatch.undo()
+    return torch.cat([p.detach().reshape(-1) for p in algo.loss.parameters()])
+
+
+def test_same_seed_same_training_with_the_batched_critic(monkeypatch):
+    """The batched critic is an optimisation only: 15 SAC updates end at the same weights."""
+    fast, slow = _train_sac(monkeypatch, True), _train_sac(monkeypatch, False)
+    start = _train_sac(monkeypatch, True, steps=0)
+    assert fast.shape == slow.shape and (fast - start).abs().max() > 1e-3  # training moved them
+    torch.testing.assert_close(fast, slow, rtol=1e-4, atol=1e-5)
