@@ -1,12 +1,21 @@
 # Behaviour cloning reference policy mu: min E_D ||mu(s) - a||^2 on the demo transitions.
+#
+# The default is robust to its seed because of `input_noise`. With it, bucket loading's BC reference
+# (the 10 shipped sand demos, evaluated alone over 20 sand episodes) succeeded 1.00 for each of
+# seeds 0, 10, 11 and 12. Without it, the same seeds succeeded 0.15 / 0.00 / 0.00 / 0.00. Those
+# seeds learned the "empty lift": a small drift of the bucket angle fed back into the bucket
+# reference, the bucket racked back before the pile and P2&P3 latched. The noise teaches mu that
+# states near a demo state keep that state's action. Early stopping on held-out episodes,
+# weight decay, action weights and an ensemble are options: none of them was needed, see
+# benchmarks/bench_reference.py for how to measure them.
 kind: bc                   # bc | td3bc
 steps: 2000                # gradient steps (per ensemble member)
 lr: 3.0e-4                 # Adam learning rate
 batch_size: 256            # demo transitions per step (all of them when fewer)
+input_noise: 0.1           # Gaussian noise on training observations, in units of the demo std (0 = off)
 weight_decay: 0.0          # decoupled weight decay (AdamW); 0 = Adam
 normalize_obs: true        # standardise observations with the demo mean / std (buffers in the checkpoint)
 normalize_actions: false   # weight each action dimension's error by 1 / Var_D(a) (MSE on standardised actions)
-input_noise: 0.0           # Gaussian noise on training observations, in units of the demo std
 val_episodes: 0            # hold out this many whole demo episodes; keep the weights of the best validation step
 val_interval: 100          # gradient steps between two validation losses
 ensemble: 1                # members trained with their own init, batches and held-out episodes; mu = their mean
