@@ -111,8 +111,8 @@ def main() -> None:
     source = [*critics.parameters(), *actor.parameters()]
     target = [*critic_target.parameters(), *actor_target.parameters()]
     critic_params, actor_params = list(critics.parameters()), list(actor.parameters())
-    critic_opt = torch.optim.Adam(critic_params, lr=algo["critic_lr"], foreach=True)
-    actor_opt = torch.optim.Adam(actor_params, lr=algo["actor_lr"], foreach=True)
+    critic_opt = torch.optim.Adam(critic_params, lr=algo["critic_lr"], fused=True)
+    actor_opt = torch.optim.Adam(actor_params, lr=algo["actor_lr"], fused=True)
     gamma, tau, clip = float(algo["gamma"]), float(algo["tau"]), algo.get("grad_clip")
     batch_size, utd = int(algo["batch_size"]), max(1, round(float(algo["utd"])))
     interval = int(algo.get("actor_update_interval", 1))

@@ -1,0 +1,118 @@
+"""``drlr bench``: a tiny real run (floor + drlr's SAC loop, pinned subprocesses), the summary maths
+and the probe's self-time accounting."""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import time
+
+import pytest
+
+from drlr import DrlrError
+from drlr.bench import PARTS, LoopProbe, format_tables, make_plan, summarise
+from drlr.cli import main
+
+
+def _spin(seconds: float) -> None:
+    end = time.thread_time() + seconds
+    while time.thread_time() < end:
+        pass
+
+
+def test_bench_runs_floor_and_drlr_and_prints_ratio(tmp_path, capsys):
+    core = min(os.sched_getaffinity(0))
+    out = tmp_path / "bench.json"
+    args = ["bench", "env=pendulum", "algos=sac", "frames=10", "rounds=1", f"cores={core}"]
+    assert main([*args, f"out={out}"]) == 0
+    text = capsys.readouterr().out
+    header = "| env | program | env steps/s | CPU ms per env step | vs floor | vs floor (CPU) |"
+    assert header in text
+    floor_row = re.search(
+        r"\| pendulum \| floor_sac \| ([\d.]+) \| ([\d.]+) \| 1\.00 \| 1\.00 \|", text
+    )
+    sac_row = re.search(
+        r"\| pendulum \| sac \| ([\d.]+) \| ([\d.]+) \| ([\d.]+) \| ([\d.]+) \|", text
+    )
+    assert floor_row and sac_row, text
+    ratio = float(sac_row.group(3))
+    assert ratio == pytest.approx(float(sac_row.group(1)) / float(floor_row.group(1)), abs=0.01)
+    cpu_ratio = float(floor_row.group(2)) / float(sac_row.group(2))
+    assert float(sac_row.group(4)) == pytest.approx(cpu_ratio, abs=0.01)
+    for part in PARTS:
+        assert re.search(rf"^\| {part} \|", text, re.M), part
+    summary = {r["program"]: r for r in json.loads(out.read_text())["summary"]}
+    sac = summary["sac"]
+    assert sac["rounds"] == 1 and sac["steps_per_s"] > 0
+    # drlr's parts are measured from outside: the learner's pieces are all seen, and they add up
+    for part in ("acting", "env", "replay", "loss_forward", "backward", "optimiser"):
+        assert sac["parts_ms"][part] > 0, part
+    assert sum(sac["parts_ms"].values()) == pytest.approx(sac["cpu_ms_per_step"], rel=0.02)
+
+
+def test_bench_rejects_an_algo_without_floor(capsys):
+    assert main(["bench", "algos=td3"]) == 2
+    assert "no floor for algo 'td3'" in capsys.readouterr().err
+
+
+def test_plan_rounds_frames_to_whole_collector_batches(tmp_path):
+    opts = {
+        "env": "pendulum",
+        "algos": "sac,ibrl",
+        "frames": 450,
+        "rounds": 2,
+        "warmup": 50,
+        "cores": None,
+        "seed": 0,
+        "ref_steps": None,
+    }
+    plan = make_plan(opts, tmp_path)
+    assert (plan.batch, plan.frames, plan.warmup) == (200, 600, 200)
+    assert make_plan({**opts, "frames": 30, "warmup": None}, tmp_path).batch == 30
+    with pytest.raises(DrlrError, match="cores="):
+        make_plan({**opts, "cores": "99"}, tmp_path)
+
+
+def test_summary_takes_medians_and_divides_by_the_family_floor():
+    def result(program, rate, cpu, rnd):
+        return {
+            "env": "e",
+            "program": program,
+            "steps_per_s": rate,
+            "cpu_ms_per_step": cpu,
+            "parts_ms": {"loss_forward": cpu / 2, "other": cpu / 2},
+            "round": rnd,
+        }
+
+    results = [
+        result("floor_sac", 100.0, 10.0, 0),
+        result("floor_sac", 80.0, 12.0, 1),
+        result("floor_sac", 90.0, 11.0, 2),
+        result("drlr", 45.0, 20.0, 0),
+        result("drlr", 30.0, 30.0, 1),
+        result("drlr", 60.0, 16.0, 2),
+        result("ibrl", 5.0, 200.0, 0),
+    ]
+    rows = {r["program"]: r for r in summarise(results)}
+    assert rows["floor_sac"]["steps_per_s"] == 90.0 and rows["floor_sac"]["vs_floor"] == 1.0
+    assert rows["drlr"]["steps_per_s"] == 45.0 and rows["drlr"]["cpu_ms_per_step"] == 20.0
+    assert rows["drlr"]["vs_floor"] == pytest.approx(0.5)
+    assert rows["ibrl"]["vs_floor"] is None  # no TD3 floor ran
+    table = format_tables(list(rows.values()))
+    assert rows["drlr"]["cpu_vs_floor"] == pytest.approx(11.0 / 20.0)
+    assert "| e | drlr | 45.0 | 20.00 | 0.50 | 0.55 |" in table
+    assert "| e | ibrl | 5.0 | 200.00 | - | - |" in table
+
+
+def test_probe_counts_nested_parts_as_self_time():
+    probe = LoopProbe()
+    probe.enter("collector")
+    _spin(0.02)
+    probe.enter("acting")
+    _spin(0.03)
+    probe.exit()
+    _spin(0.01)
+    probe.exit()
+    assert probe.total["acting"] == pytest.approx(0.03, abs=0.005)
+    assert probe.total["collector"] == pytest.approx(0.03, abs=0.005)
