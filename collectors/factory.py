@@ -35,8 +35,16 @@ def make_collector(
     ``env_fn`` must be picklable (workers are spawned): use :class:`drlr.envs.EnvFactory`.
     """
     kind = collector_cfg["kind"]
+    frames_per_batch = int(collector_cfg["frames_per_batch"])
+    if frames_per_batch < 2:
+        # TorchRL 0.14.1's collector dies with SIGFPE (integer division by zero while stacking
+        # the rollout) on one-frame batches: refuse them with a line instead of a crash.
+        raise DrlrError(
+            f"collector.frames_per_batch must be >= 2, got {frames_per_batch} (TorchRL's collector "
+            "crashes on one-frame batches); use 2 for updates after nearly every env step"
+        )
     common = dict(
-        frames_per_batch=int(collector_cfg["frames_per_batch"]),
+        frames_per_batch=frames_per_batch,
         total_frames=int(total_frames),
         init_random_frames=int(init_random_frames) or None,
         auto_register_policy_transforms=False,

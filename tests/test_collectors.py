@@ -63,3 +63,11 @@ def test_unknown_kind_is_a_clear_error():
         make_collector(
             {"kind": "ray2", "frames_per_batch": 10}, EnvFactory(ENV), _policy(), total_frames=10
         )
+
+
+def test_one_frame_batches_are_refused_with_a_line():
+    from drlr import DrlrError
+    from drlr.collectors import make_collector
+
+    with pytest.raises(DrlrError, match="frames_per_batch must be >= 2"):
+        make_collector({"kind": "single", "frames_per_batch": 1}, None, None, total_frames=10)
