@@ -351,6 +351,16 @@ def run_round(jobs: list[Job], cores: list[int], log: Callable[[str], None]) -> 
     running: dict[int, tuple[int, Job, subprocess.Popen, Any, Any]] = {}
     results: list[dict | None] = [None] * len(jobs)
     free = list(cores)
+    try:
+        _schedule(pending, running, results, free, log)
+    finally:
+        for _, _, proc, _, _ in running.values():  # a failed program: stop the others
+            proc.kill()
+    return [r for r in results if r is not None]
+
+
+def _schedule(pending, running, results, free, log) -> None:
+    """Start pending jobs on free cores, collect finished ones, until none is left."""
     while pending or running:
         while pending and free:
             i, job = pending.pop(0)
@@ -374,7 +384,6 @@ def run_round(jobs: list[Job], cores: list[int], log: Callable[[str], None]) -> 
             )
             del running[core]
             free.append(core)
-    return [r for r in results if r is not None]
 
 
 def run_rounds(plan: Plan, log: Callable[[str], None]) -> list[dict]:
@@ -452,18 +461,23 @@ def format_tables(rows: list[dict]) -> str:
 
 def bench(opts: dict[str, Any], log: Callable[[str], None] = print) -> tuple[list[dict], str]:
     """Run ``drlr bench`` with ``opts`` (see :data:`DEFAULTS`); returns (summary rows, tables)."""
+    import torch
+
+    affinity, threads = os.sched_getaffinity(0), torch.get_num_threads()
     with tempfile.TemporaryDirectory(prefix="drlr-bench-") as tmp:
         plan = make_plan(opts, Path(tmp))
-        os.sched_setaffinity(0, set(plan.cores))  # the preparation stays on the bench's cores
-        import torch
-
-        torch.set_num_threads(1)
         log(
             f"drlr bench: {', '.join(plan.envs)}; floors + {', '.join(plan.algos)}; {plan.frames} timed "
             f"frames after {plan.batch} random and {plan.warmup} warm-up frames; {plan.rounds} rounds "
             f"on cores {plan.cores}; load average {os.getloadavg()[0]:.2f}"
         )
-        build_jobs(plan)
+        try:
+            os.sched_setaffinity(0, set(plan.cores))  # the preparation stays on the bench's cores
+            torch.set_num_threads(1)
+            build_jobs(plan)
+        finally:
+            os.sched_setaffinity(0, affinity)
+            torch.set_num_threads(threads)
         results = run_rounds(plan, log)
     rows = summarise(results)
     if opts.get("out"):

@@ -22,10 +22,12 @@ def _spin(seconds: float) -> None:
 
 
 def test_bench_runs_floor_and_drlr_and_prints_ratio(tmp_path, capsys):
-    core = min(os.sched_getaffinity(0))
+    affinity = os.sched_getaffinity(0)
+    core = min(affinity)
     out = tmp_path / "bench.json"
     args = ["bench", "env=pendulum", "algos=sac", "frames=10", "rounds=1", f"cores={core}"]
     assert main([*args, f"out={out}"]) == 0
+    assert os.sched_getaffinity(0) == affinity  # the caller's process is not left pinned
     text = capsys.readouterr().out
     header = "| env | program | env steps/s | CPU ms per env step | vs floor | vs floor (CPU) |"
     assert header in text
