@@ -6,8 +6,11 @@
 # seeds learned the "empty lift": a small drift of the bucket angle fed back into the bucket
 # reference, the bucket racked back before the pile and P2&P3 latched. The noise teaches mu that
 # states near a demo state keep that state's action. Early stopping on held-out episodes,
-# weight decay, action weights and an ensemble are options: none of them was needed, see
-# benchmarks/bench_reference.py for how to measure them.
+# weight decay, action weights and an ensemble are options; see benchmarks/bench_reference.py.
+# Measured on bucket: early stopping (val_episodes=2) 0.00 / 0.95 / 0.95 / 0.00, input_noise 0.03
+# 0.25 for seed 0, 0.3 as good as 0.1. Open drawer (30 shipped noisy demos, 10 episodes, seeds 0 /
+# 10) prefers less noise: 0.30 / 0.80 at 0.1, 1.00 / 0.70 at 0.03, 1.00 / 0.60 without;
+# pass ref.input_noise=0.03 there.
 kind: bc                   # bc | td3bc
 steps: 2000                # gradient steps (per ensemble member)
 lr: 3.0e-4                 # Adam learning rate
