@@ -2,13 +2,13 @@
 #
 # The default is robust to its seed because of `input_noise`. With it, bucket loading's BC reference
 # (the 10 shipped sand demos, evaluated alone over 20 sand episodes) succeeded 1.00 for each of
-# seeds 0, 10, 11 and 12. Without it, the same seeds succeeded 0.15 / 0.00 / 0.00 / 0.00 (a failure
+# seeds 0, 10, 11 and 12. Without it, the same seeds succeeded 0.15 / 0.05 / 0.00 / 0.00 (a failure
 # traced under the earlier 4-entry observation: a small drift of the bucket angle fed back into the
 # bucket reference, the bucket racked back before the pile, an "empty lift"). The noise teaches mu that
 # states near a demo state keep that state's action. Early stopping on held-out episodes,
 # weight decay, action weights and an ensemble are options; see benchmarks/bench_reference.py.
 # Measured on bucket: early stopping alone (val_episodes=2, no noise) 0.00 / 0.95 / 0.95 / 0.00, input_noise 0.03
-# 0.25 for seed 0, 0.3 as good as 0.1. Open drawer (30 shipped noisy demos, 10 episodes, seeds 0 /
+# 0.25 for seed 0, 0.3 as good as 0.1, ref=td3bc (5,000 steps, ~10x the cost) 1.00 / 0.85 / 1.00 / 0.00. Open drawer (30 shipped noisy demos, 10 episodes, seeds 0 /
 # 10) prefers less noise: 0.30 / 0.80 at 0.1, 1.00 / 0.70 at 0.03, 1.00 / 0.60 without;
 # pass ref.input_noise=0.03 there.
 kind: bc                   # bc | td3bc
