@@ -7,10 +7,11 @@
 # bucket reference, the bucket racked back before the pile, an "empty lift"). The noise teaches mu that
 # states near a demo state keep that state's action. Early stopping on held-out episodes,
 # weight decay, action weights and an ensemble are options; see benchmarks/bench_reference.py.
-# Measured on bucket: early stopping alone (val_episodes=2, no noise) 0.00 / 0.95 / 0.95 / 0.00, input_noise 0.03
-# 0.25 for seed 0, 0.3 as good as 0.1, ref=td3bc (5,000 steps, ~10x the cost) 1.00 / 0.85 / 1.00 / 0.00. Open drawer (30 shipped noisy demos, 10 episodes, seeds 0 /
-# 10) prefers less noise: 0.30 / 0.80 at 0.1, 1.00 / 0.70 at 0.03, 1.00 / 0.60 without;
-# pass ref.input_noise=0.03 there.
+# Measured on bucket (seeds 0 / 10 / 11 / 12): early stopping alone (val_episodes=2, no noise)
+# 0.00 / 0.95 / 0.95 / 0.00; ref=td3bc (5,000 steps, ~10x the cost) 1.00 / 0.85 / 1.00 / 0.00;
+# input_noise 0.3 as good as 0.1; input_noise 0.03 gave 0.25 for seed 0. Open drawer (30 shipped
+# noisy demos, 10 episodes, seeds 0 / 10) prefers less noise: 0.30 / 0.80 at 0.1, 1.00 / 0.70 at
+# 0.03, 1.00 / 0.60 without; pass ref.input_noise=0.03 there.
 kind: bc                   # bc | td3bc
 steps: 2000                # gradient steps (per ensemble member)
 lr: 3.0e-4                 # Adam learning rate
