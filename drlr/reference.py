@@ -151,7 +151,7 @@ def fit_bc(
     weights = action_weights(act, bool(ref_cfg.get("normalize_actions", False)))
     std, noise = (
         obs.std(0) if obs.shape[0] > 1 else torch.ones(obs.shape[-1]),
-        float(ref_cfg.get("input_noise", 0.0)),
+        float(ref_cfg.get("input_noise") or 0.0),
     )
     every, best = int(ref_cfg.get("val_interval", 100)), BestSnapshot()
     steps = int(ref_cfg.get("steps", 2000))
@@ -262,6 +262,19 @@ def freeze(module: Actor) -> Actor:
     """Evaluation mode, no gradients: the reference policy is never trained by RL."""
     module.requires_grad_(False)
     return module.eval()
+
+
+def task_ref_config(ref_cfg: Mapping[str, Any], env_cfg: Mapping[str, Any]) -> dict[str, Any]:
+    """The ``ref`` config with its null keys filled from the task's ``task_defaults.ref``.
+
+    As for the algo keys, a task sets its own defaults (e.g. the drawer's BC input noise, which
+    wants less than the bucket's) and a key given on the command line wins.
+    """
+    out = dict(ref_cfg)
+    for key, value in ((env_cfg.get("task_defaults") or {}).get("ref") or {}).items():
+        if out.get(key) is None:
+            out[key] = value
+    return out
 
 
 def train_reference(

@@ -11,7 +11,7 @@ from drlr import DrlrError
 from drlr.config import compose
 from drlr.data import fingerprint, load_demos
 from drlr.envs import make_env
-from drlr.reference import save_reference, train_reference
+from drlr.reference import save_reference, task_ref_config, train_reference
 from drlr.trainer import plain
 
 
@@ -20,7 +20,8 @@ def train_reference_command(opts: dict[str, Any], overrides: list[str]) -> tuple
     if not opts["env"] or not opts["demos"]:
         raise DrlrError("env=<task> and demos=<dataset> are required")
     cfg = compose([f"env={opts['env']}", f"ref={opts['ref']}", *overrides])
-    env_cfg, ref_cfg = plain(cfg.env), plain(cfg.ref)
+    env_cfg = plain(cfg.env)
+    ref_cfg = task_ref_config(plain(cfg.ref), env_cfg)
     env = make_env(env_cfg)
     obs_dim, action_spec = env.observation_spec["observation"].shape[-1], env.action_spec_unbatched
     env.close()

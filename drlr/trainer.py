@@ -119,8 +119,9 @@ def run_reference(cfg: DictConfig, run_dir: Path, demos, obs_dim: int, action_sp
     path = cfg.reference.checkpoint or (own if own.exists() else None)
     if path:
         return ref.load_reference(path, obs_dim, action_spec, fingerprint=fp)
-    module = ref.train_reference(plain(cfg.ref), demos, obs_dim, action_spec, seed=int(cfg.seed))
-    ref.save_reference(own, module, plain(cfg.ref), fp, obs_dim, action_spec)
+    ref_cfg = ref.task_ref_config(plain(cfg.ref), plain(cfg.env))
+    module = ref.train_reference(ref_cfg, demos, obs_dim, action_spec, seed=int(cfg.seed))
+    ref.save_reference(own, module, ref_cfg, fp, obs_dim, action_spec)
     return module
 
 

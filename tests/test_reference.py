@@ -276,3 +276,18 @@ def test_a_run_logs_its_reference_alone_at_step_0_and_not_on_resume(tmp_path, ca
     assert resumed.reference_eval == {}
     resumed.train()
     assert len(_csv_rows(scalars / "return.csv")) == 1  # not evaluated again on resume
+
+
+def test_task_defaults_fill_the_reference_keys_left_null():
+    from drlr.config import compose
+    from drlr.reference import task_ref_config
+    from drlr.trainer import plain
+
+    def noise(*overrides):
+        cfg = compose(list(overrides))
+        return task_ref_config(plain(cfg.ref), plain(cfg.env))["input_noise"]
+
+    assert noise("env=bucket_loading") == 0.1
+    assert noise("env=open_drawer") == 0.03
+    assert noise("env=open_drawer", "ref.input_noise=0.2") == 0.2  # the command line wins
+    assert noise("env=pendulum") is None  # no task default: no noise

@@ -21,3 +21,5 @@ task_defaults:                  # the paper's per-task training settings (Append
   replay_capacity: 200000       # online replay buffer size
   alpha_init: 0.01              # initial (here fixed) SAC entropy temperature
   fixed_alpha: true             # do not learn the temperature
+  ref:                          # this task's defaults for the configs/ref keys left null
+    input_noise: 0.1            # BC input noise (demo std units): BC succeeds 1.00 for seeds 0/10/11/12 (configs/ref/bc.yaml)

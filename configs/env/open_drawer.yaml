@@ -16,3 +16,5 @@ task_defaults:                 # the paper's per-task training settings (Appendi
   replay_capacity: 300000      # online replay buffer size
   alpha_init: 0.1              # initial SAC entropy temperature
   fixed_alpha: false           # learn the temperature (target entropy -|A|)
+  ref:                          # this task's defaults for the configs/ref keys left null
+    input_noise: 0.03          # BC input noise (demo std units): the drawer prefers less than the bucket (configs/ref/bc.yaml)

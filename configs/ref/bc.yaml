@@ -11,12 +11,12 @@
 # 0.00 / 0.95 / 0.95 / 0.00; ref=td3bc (5,000 steps, ~10x the cost) 1.00 / 0.85 / 1.00 / 0.00;
 # input_noise 0.3 as good as 0.1; input_noise 0.03 gave 0.25 for seed 0. Open drawer (30 shipped
 # noisy demos, 10 episodes, seeds 0 / 10) prefers less noise: 0.30 / 0.80 at 0.1, 1.00 / 0.70 at
-# 0.03, 1.00 / 0.60 without; pass ref.input_noise=0.03 there.
+# 0.03, 1.00 / 0.60 without; so the drawer's task_defaults set 0.03.
 kind: bc                   # bc | td3bc
 steps: 2000                # gradient steps (per ensemble member)
 lr: 3.0e-4                 # Adam learning rate
 batch_size: 256            # demo transitions per step (all of them when fewer)
-input_noise: 0.1           # Gaussian noise on training observations, in units of the demo std (0 = off)
+input_noise: null          # Gaussian noise on training observations, in demo std units; null = the env's task_defaults.ref.input_noise (bucket 0.1, drawer 0.03), else 0
 weight_decay: 0.0          # decoupled weight decay (AdamW); 0 = Adam
 normalize_obs: true        # standardise observations with the demo mean / std (buffers in the checkpoint)
 normalize_actions: false   # weight each action dimension's error by 1 / Var_D(a) (MSE on standardised actions)
