@@ -23,7 +23,7 @@ from typing import Any
 
 from tensordict.nn import TensorDictModuleBase, TensorDictSequential
 from torchrl.data import Bounded
-from torchrl.objectives import SoftUpdate, ValueEstimators
+from torchrl.objectives import ValueEstimators
 
 from drlr import DrlrError
 from drlr.diagnostics import DemoGaussian
@@ -39,6 +39,7 @@ from drlr.losses.factory import (
     sac_optimizers,
 )
 from drlr.losses.ibrl import IBRLLoss
+from drlr.losses.target_update import FusedSoftUpdate
 from drlr.nets import make_critic, make_deterministic_actor, make_sac_actor
 from drlr.selection import (
     DEMO_RULES,
@@ -142,7 +143,7 @@ def _sac_family(
         **sel,
     )
     loss.make_value_estimator(ValueEstimators.TD0, gamma=algo_cfg["gamma"])
-    updater = SoftUpdate(loss, tau=algo_cfg["tau"])  # before the selector reads the targets
+    updater = FusedSoftUpdate(loss, tau=algo_cfg["tau"])  # before the selector reads the targets
     exploration, evaluation, eval_policies = _policies(algo_cfg, loss, actor, actor, ctx, sel)
     return Algorithm(
         name=name,
@@ -180,7 +181,7 @@ def _td3_family(
         **sel,
     )
     loss.make_value_estimator(ValueEstimators.TD0, gamma=algo_cfg["gamma"])
-    updater = SoftUpdate(loss, tau=algo_cfg["tau"])  # before the selector reads the targets
+    updater = FusedSoftUpdate(loss, tau=algo_cfg["tau"])  # before the selector reads the targets
     noise = gaussian_exploration(action_spec, algo_cfg["exploration_std"])
     acting = InferenceMode(actor) if net_config(algo_cfg.get("actor_net")).dropout else actor
     exploration, evaluation, eval_policies = _policies(

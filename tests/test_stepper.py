@@ -90,3 +90,30 @@ def test_non_finite_loss_is_reported(tmp_path):
     stepper.step(None, batch)
     with pytest.raises(DrlrError, match="non-finite loss"):
         stepper.check_finite(123)
+
+
+def test_fused_soft_update_matches_torchrl_and_survives_a_state_load():
+    from torchrl.objectives import SoftUpdate
+
+    from drlr.losses.target_update import FusedSoftUpdate
+
+    def moved(updater_cls, load=False):
+        algo = _algo("sac")
+        loss = algo.loss
+        updater = updater_cls(loss, tau=0.1)
+        with torch.no_grad():  # sources away from their targets
+            for p in loss.qvalue_network_params.flatten_keys().values():
+                p.add_(1.0)
+        updater.step()
+        if load:  # a state load (resume) copies into the tensors the updater holds
+            other = _algo("sac").loss
+            with torch.no_grad():
+                for p in other.target_qvalue_network_params.flatten_keys().values():
+                    p.add_(2.0)
+            loss.load_state_dict(other.state_dict())
+            updater.step()
+        return _flat(loss.target_qvalue_network_params)
+
+    torch.testing.assert_close(moved(FusedSoftUpdate), moved(SoftUpdate))
+    torch.testing.assert_close(moved(FusedSoftUpdate, True), moved(SoftUpdate, True))
+    assert not torch.equal(moved(FusedSoftUpdate), moved(FusedSoftUpdate, True))
