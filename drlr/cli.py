@@ -134,13 +134,13 @@ def cmd_eval(args: Sequence[str]) -> int:
         raise DrlrError("env.* overrides are not accepted; the checkpoint's env config is used")
     if not opts["checkpoint"]:
         raise DrlrError("checkpoint=<run dir or checkpoint dir> is required")
-    from drlr.checkpoint import latest_checkpoint, load_state
-    from drlr.safe_io import require_code_allowed
-
-    ckpt = latest_checkpoint(str(opts["checkpoint"]))
-    require_code_allowed(load_state(ckpt)["config"], ckpt / "state.pt", bool(opts["allow_code"]))
     metrics, video = evaluate_checkpoint(
-        str(opts["checkpoint"]), int(opts["episodes"]), opts["video"], opts["policy"], opts["seed"]
+        str(opts["checkpoint"]),
+        int(opts["episodes"]),
+        opts["video"],
+        opts["policy"],
+        opts["seed"],
+        allow_code=bool(opts["allow_code"]),
     )
     print(f"drlr: checkpoint at {metrics.pop('frames')} frames, {opts['episodes']} episodes")
     for line in format_evaluations(metrics, prefix=""):

@@ -12,13 +12,21 @@ from drlr.checkpoint import latest_checkpoint, load_state
 from drlr.envs import make_env
 from drlr.evaluation import evaluate_policies
 from drlr.losses import Algorithm
+from drlr.safe_io import require_code_allowed
 from drlr.trainer import build_algorithm, load_run_demos, plain, run_reference, seed_everything
 
 
-def load_agent(checkpoint: str | Path) -> tuple[Algorithm, Any, Path, dict[str, Any]]:
-    """(algorithm with trained weights, config, checkpoint dir, saved state) of a checkpoint."""
+def load_agent(
+    checkpoint: str | Path, allow_code: bool = False
+) -> tuple[Algorithm, Any, Path, dict[str, Any]]:
+    """(algorithm with trained weights, config, checkpoint dir, saved state) of a checkpoint.
+
+    A saved config that names code (``module:callable`` entries, imports) is refused unless
+    ``allow_code`` (see docs/security.md): a run is data, opening it runs nothing of it.
+    """
     ckpt = latest_checkpoint(checkpoint)
     state = load_state(ckpt)
+    require_code_allowed(state["config"], ckpt / "state.pt", allow_code)
     cfg = OmegaConf.create(state["config"])
     run_dir = ckpt.parent.parent
     env = make_env(plain(cfg.env))
@@ -38,14 +46,15 @@ def evaluate_checkpoint(
     video: bool | str = False,
     policy: str | None = None,
     seed: int | None = None,
-) -> tuple[dict[str, Any], Path | None]:
+    allow_code: bool = False,
+) -> tuple[dict[str, Any], list[Path] | None]:
     """Evaluation metrics of a checkpoint (and the video path when ``video`` is set).
 
     Every policy of the method is evaluated from the same initial states (``rl``, and ``hybrid``
     for methods with a reference; :func:`drlr.evaluation.evaluate_policies`), or only ``policy``.
     Returns ``{"frames": N, "<policy>/<metric>": value, ...}``.
     """
-    algorithm, cfg, ckpt, state = load_agent(checkpoint)
+    algorithm, cfg, ckpt, state = load_agent(checkpoint, allow_code)
     policies = algorithm.extras.get("eval_policies", {"rl": algorithm.eval_policy})
     if policy is not None:
         if policy not in policies:
