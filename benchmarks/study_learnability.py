@@ -113,7 +113,7 @@ def summarise(task: str, algo: str, frames: int, runs: dict[int, dict], out: Pat
             f"| {seed} | {fmt(run['ref'].get('success'))} | {fmt(rl.get('success'))} | {fmt(rl.get('return'), 1)} "
             f"| {fmt(rl.get(metric), 3)} | {fmt(hy.get('success'))} | {fmt(hy.get('return'), 1)} "
             f"| {fmt(hy.get(metric), 3)} | {first_frames(rows, 'rl', 0.0, True) or '-'} "
-            f"| {first_frames(rows, 'rl', 0.8, False) or '-'} | {run['minutes']:.1f} |"
+            f"| {first_frames(rows, 'rl', 0.8, False) or '-'} | {fmt(run['minutes'], 1)} |"
         )
     (out / f"{task}-{algo}.md").write_text("\n".join(lines) + "\n")
     plot(task, algo, runs, out / f"{task}-{algo}.png")
@@ -142,6 +142,32 @@ def plot(task: str, algo: str, runs: dict[int, dict], path: Path) -> None:
     plt.close(fig)
 
 
+def _read_rows(path: Path) -> list[dict]:
+    def num(v):
+        return None if v in ("", None) else float(v)
+
+    with open(path) as f:
+        return [
+            {k: (v if k == "policy" else num(v)) for k, v in r.items()} for r in csv.DictReader(f)
+        ]
+
+
+def summarise_existing(task: str, algo: str, frames: int, out: Path) -> None:
+    """The table and figure of every exported ``<task>-<algo>-s<seed>`` run in ``out``."""
+    runs = {}
+    for run in sorted(out.glob(f"{task}-{algo}-s*")):
+        seed = int(run.name.rsplit("-s", 1)[1])
+        rows = _read_rows(run / "eval.csv")
+        for r in rows:
+            r["frames"] = int(r["frames"])
+        ref = (_read_rows(run / "ref.csv") or [{}])[0] if (run / "ref.csv").exists() else {}
+        minutes = (
+            _read_rows(run / "time.csv")[0]["minutes"] if (run / "time.csv").exists() else None
+        )
+        runs[seed] = {"rows": rows, "ref": ref, "minutes": minutes}
+    summarise(task, algo, frames, runs, out)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--task", required=True)
@@ -152,9 +178,15 @@ def main() -> None:
     parser.add_argument("--eval-episodes", type=int, default=5)
     parser.add_argument("--runs", default="runs/study", help="where the full run dirs go")
     parser.add_argument("--out", default="results/learnability")
+    parser.add_argument(
+        "--summarise", action="store_true", help="only rebuild the table and figure from --out"
+    )
     parser.add_argument("overrides", nargs="*", help="extra Hydra overrides for every run")
     args = parser.parse_args()
     out, runs = Path(args.out), {}
+    if args.summarise:
+        summarise_existing(args.task, args.algo, args.frames, out)
+        return
     metric = TASK_METRIC.get(args.task, "return")
     for seed in args.seeds:
         name = f"{args.task}-{args.algo}-s{seed}"
@@ -179,6 +211,7 @@ def main() -> None:
         )
         minutes = (time.perf_counter() - t0) / 60
         rows = export_run(run_dir, out / name, metric)
+        _write(out / name / "time.csv", [{"minutes": round(minutes, 2)}])
         ref = next(iter(csv.DictReader(open(out / name / "ref.csv"))), {})
         ref = {k: float(v) if v not in ("", None) else None for k, v in ref.items()}
         runs[seed] = {"rows": rows, "ref": ref, "minutes": minutes}
