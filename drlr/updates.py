@@ -1,7 +1,8 @@
 """One gradient step of an :class:`~drlr.losses.Algorithm`, as a TorchRL ``OptimizationStepper``.
 
 Per step: the loss runs on the sampled batch (online rows, plus the demo rows when the algorithm
-reads them or ``demos_in_loss`` is set), each :class:`~drlr.losses.OptimizerGroup` whose interval
+reads them or ``demos_in_loss`` is set; its actor terms are left out on steps where no optimiser
+that reads them steps, e.g. TD3's delayed actor, and reported at their last values), each :class:`~drlr.losses.OptimizerGroup` whose interval
 has come steps on the sum of its loss terms (one backward pass, per-group gradient-norm clipping),
 the ``td_error`` priorities of the online rows are written back, and the target networks are
 soft-updated (``Algorithm.tau``). Non-finite losses are flagged without a host sync and checked
@@ -38,6 +39,7 @@ class AlgorithmStepper(OptimizationStepper):
         self.target_updater = algorithm.target_updater
         self.optimizer_step_count = 0
         self._finite = torch.ones((), dtype=torch.bool)
+        self._last_actor_terms = TensorDict({}, [])
 
     def _loss_batch(self, batch: TensorDictBase) -> TensorDictBase:
         no_demo_rows = not self.sampler.demo_batch_size
@@ -45,14 +47,28 @@ class AlgorithmStepper(OptimizationStepper):
             return batch
         return batch[batch["index"] >= 0]  # rows from the demo storage carry index -1
 
+    def _skip_actor_terms(self, active: list) -> bool:
+        """Whether no optimiser stepping this time reads the loss's actor terms."""
+        keys = getattr(self.algorithm.loss, "actor_output_keys", ())
+        stepped = {k for g in active for k in g.loss_keys}
+        skip = bool(keys) and not stepped.intersection(keys)
+        if hasattr(self.algorithm.loss, "skip_actor_terms"):
+            self.algorithm.loss.skip_actor_terms = skip
+        return skip and hasattr(self.algorithm.loss, "skip_actor_terms")
+
     def step(self, trainer: Trainer, sub_batch: TensorDictBase) -> TensorDictBase:
         batch = self._loss_batch(sub_batch)
-        losses = self.algorithm.loss(batch)
         active = [
             g
             for g in self.algorithm.optimizers.values()
             if self.optimizer_step_count % g.interval == 0
         ]
+        skipped = self._skip_actor_terms(active)
+        try:
+            losses = self.algorithm.loss(batch)
+        finally:
+            if hasattr(self.algorithm.loss, "skip_actor_terms"):
+                self.algorithm.loss.skip_actor_terms = False
         total = sum(losses[k] for g in active for k in g.loss_keys)
         total.backward()
         self._finite = self._finite & torch.isfinite(total.detach())
@@ -70,6 +86,11 @@ class AlgorithmStepper(OptimizationStepper):
         self.sampler.update_priority(batch)
         self.optimizer_step_count += 1
         detached = losses.detach().exclude(*[k for k, v in losses.items() if v.ndim > 0])
+        actor_keys = getattr(self.algorithm.loss, "actor_output_keys", ())
+        if skipped:  # the actor terms were not computed: report their last values
+            detached.update(self._last_actor_terms)
+        else:
+            self._last_actor_terms = detached.select(*actor_keys, strict=False).clone()
         detached.update(TensorDict(out, []))
         return detached
 

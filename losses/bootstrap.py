@@ -128,6 +128,9 @@ class BootstrapSelectionMixin:
         self.register_buffer("whitener", whitener, persistent=False)
         self._last_bootstrap: dict[str, torch.Tensor] = {}
         self._demo_next_obs: torch.Tensor | None = None  # set by _forward_mixed for one call
+        # Set by the trainer's stepper on gradient steps whose actor (and temperature) optimiser
+        # does not step (TD3's delayed actor, UTD > 1): the actor terms are then not computed.
+        self.skip_actor_terms = False
 
     # -- demo rows ---------------------------------------------------------------------------------
     def _online_weight(self, tensordict: TensorDictBase) -> torch.Tensor | None:

@@ -74,6 +74,7 @@ class DRLRLoss(BootstrapSelectionMixin, SACLoss):
 
     default_keys = _AcceptedKeys
     tensor_keys: _AcceptedKeys
+    actor_output_keys = ("loss_actor", "loss_alpha", "entropy")  # what skip_actor_terms leaves out
 
     def __init__(
         self,
@@ -134,7 +135,12 @@ class DRLRLoss(BootstrapSelectionMixin, SACLoss):
         self, tensordict: TensorDictBase
     ) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
         """SAC's actor loss (eq. actor_update); with ``actor_q_reduction="mean"`` the Q term is the
-        mean over every critic of the ensemble (RLPD) instead of their min."""
+        mean over every critic of the ensemble (RLPD) instead of their min. With
+        ``skip_actor_terms`` (a step whose actor and temperature do not update) it is not computed:
+        zero loss and log-prob."""
+        if self.skip_actor_terms:
+            zero = torch.zeros(tensordict.shape, device=tensordict.device)
+            return zero.mean(), {"log_prob": zero}
         if self.actor_q_reduction == "min":
             return super().actor_loss(tensordict)
         with (

@@ -67,6 +67,7 @@ class IBRLLoss(BootstrapSelectionMixin, TD3Loss):
 
     default_keys = _AcceptedKeys
     tensor_keys: _AcceptedKeys
+    actor_output_keys = ("loss_actor",)  # what skip_actor_terms leaves out
 
     def __init__(
         self,
@@ -103,7 +104,11 @@ class IBRLLoss(BootstrapSelectionMixin, TD3Loss):
         )
 
     def actor_loss(self, tensordict: TensorDictBase) -> tuple[torch.Tensor, dict]:
-        """-Q(s, pi(s)) over the online rows, Q reduced over the ensemble by ``actor_q_reduction``."""
+        """-Q(s, pi(s)) over the online rows, Q reduced over the ensemble by ``actor_q_reduction``;
+        not computed (zero) with ``skip_actor_terms`` (TD3's delayed actor steps)."""
+        if self.skip_actor_terms:
+            zero = torch.zeros(tensordict.shape, device=tensordict.device)
+            return zero.mean(), {"state_action_value_actor": zero}
         if self.actor_q_reduction == "first":
             return super().actor_loss(tensordict)
         td = tensordict.select(*self.actor_network.in_keys, strict=False)

@@ -117,3 +117,21 @@ def test_fused_soft_update_matches_torchrl_and_survives_a_state_load():
     torch.testing.assert_close(moved(FusedSoftUpdate), moved(SoftUpdate))
     torch.testing.assert_close(moved(FusedSoftUpdate, True), moved(SoftUpdate, True))
     assert not torch.equal(moved(FusedSoftUpdate), moved(FusedSoftUpdate, True))
+
+
+def test_delayed_actor_steps_skip_the_actor_terms_and_report_their_last_values(tmp_path):
+    algo = _algo("td3", actor_update_interval=3)
+    _, sampler = _sampler(tmp_path)
+    stepper = AlgorithmStepper(algo, sampler, grad_clip=1.0, demos_in_loss=False)
+    calls = []
+    original = algo.loss.actor_loss
+
+    def counted(td):
+        calls.append(algo.loss.skip_actor_terms)
+        return original(td)
+
+    algo.loss.actor_loss = counted
+    reported = [float(stepper.step(None, sampler.sample())["loss_actor"]) for _ in range(4)]
+    assert calls == [False, True, True, False]  # computed only when the actor steps
+    assert reported[1] == reported[2] == reported[0] and reported[3] != reported[0]
+    assert not algo.loss.skip_actor_terms
