@@ -20,7 +20,7 @@ import torch
 from drlr.config import compose
 from drlr.data import load_demos
 from drlr.envs import make_env
-from drlr.reference import train_reference
+from drlr.reference import task_ref_config, train_reference
 from drlr.reference_eval import reference_metrics
 from drlr.trainer import plain, shipped_demos
 
@@ -35,7 +35,9 @@ def measure(env_name: str, overrides: list[str], seed: int, episodes: int, demos
     obs_dim, spec = env.observation_spec["observation"].shape[-1], env.action_spec_unbatched
     demos = load_demos(demos_path or shipped_demos(env_name), (obs_dim,), tuple(spec.shape))
     t0 = time.perf_counter()
-    mu = train_reference(plain(cfg.ref), demos, obs_dim, spec, seed=seed)
+    mu = train_reference(
+        task_ref_config(plain(cfg.ref), plain(cfg.env)), demos, obs_dim, spec, seed=seed
+    )
     train_s = time.perf_counter() - t0
     try:
         metrics = reference_metrics(
