@@ -35,6 +35,7 @@ def test_factory_builds_the_yaml_config_and_specs_pass():
         "replay_capacity": 200000,
         "alpha_init": 0.01,
         "fixed_alpha": True,
+        "ref": {"input_noise": 0.1},
     }
     env = make_env(cfg, num_envs=2, seed=0)
     check_env_specs(env)
