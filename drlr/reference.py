@@ -243,7 +243,7 @@ def _member(ref_cfg: Mapping[str, Any], obs_dim: int, action_spec: Bounded) -> A
 
 def build_reference(ref_cfg: Mapping[str, Any], obs_dim: int, action_spec: Bounded) -> Actor:
     """An untrained reference network of the configured shape (``ensemble`` members), input standardised."""
-    k = int(ref_cfg.get("ensemble", 1))
+    k = 1 if ref_cfg.get("ensemble") is None else int(ref_cfg["ensemble"])
     if k < 1:
         raise DrlrError(f"ref.ensemble={k}: use 1 (one network) or more members")
     if k == 1:

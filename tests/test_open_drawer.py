@@ -75,7 +75,7 @@ def test_factory_with_the_shipped_config():
         "replay_capacity": 300000,
         "alpha_init": 0.1,
         "fixed_alpha": False,
-        "ref": {"input_noise": 0.03},
+        "ref": {"input_noise": 0.03, "ensemble": 5},
     }
     e = make_env(cfg, seed=3)
     check_env_specs(e)

@@ -291,3 +291,5 @@ def test_task_defaults_fill_the_reference_keys_left_null():
     assert noise("env=open_drawer") == 0.03
     assert noise("env=open_drawer", "ref.input_noise=0.2") == 0.2  # the command line wins
     assert noise("env=pendulum") is None  # no task default: no noise
+    cfg = compose(["env=open_drawer"])
+    assert task_ref_config(plain(cfg.ref), plain(cfg.env))["ensemble"] == 5

@@ -18,3 +18,4 @@ task_defaults:                 # the paper's per-task training settings (Appendi
   fixed_alpha: false           # learn the temperature (target entropy -|A|)
   ref:                          # this task's defaults for the configs/ref keys left null
     input_noise: 0.03          # BC input noise (demo std units): the drawer prefers less than the bucket (configs/ref/bc.yaml)
+    ensemble: 5                # BC ensemble members: seeds 10/11/12 succeed 1.00/1.00/0.90 alone (configs/ref/bc.yaml)

@@ -11,7 +11,8 @@
 # 0.00 / 0.95 / 0.95 / 0.00; ref=td3bc (5,000 steps, ~10x the cost) 1.00 / 0.85 / 1.00 / 0.00;
 # input_noise 0.3 as good as 0.1; input_noise 0.03 gave 0.25 for seed 0. Open drawer (30 shipped
 # noisy demos, 10 episodes, seeds 0 / 10) prefers less noise: 0.30 / 0.80 at 0.1, 1.00 / 0.70 at
-# 0.03, 1.00 / 0.60 without; so the drawer's task_defaults set 0.03.
+# 0.03, 1.00 / 0.60 without; with 0.03 and a 5-member ensemble, seeds 10 / 11 / 12 succeeded
+# 1.00 / 1.00 / 0.90 (about 25 s of training each): the drawer's task_defaults set both.
 kind: bc                   # bc | td3bc
 steps: 2000                # gradient steps (per ensemble member)
 lr: 3.0e-4                 # Adam learning rate
@@ -22,7 +23,7 @@ normalize_obs: true        # standardise observations with the demo mean / std (
 normalize_actions: false   # weight each action dimension's error by 1 / Var_D(a) (MSE on standardised actions)
 val_episodes: 0            # hold out this many whole demo episodes; keep the weights of the best validation step
 val_interval: 100          # gradient steps between two validation losses
-ensemble: 1                # members trained with their own init, batches and held-out episodes; mu = their mean
+ensemble: null             # members with their own init, batches and held-out episodes; mu = their mean; null = the env's task_defaults.ref.ensemble (drawer 5), else 1
 net:                       # deterministic tanh policy (same shape as the RL actor)
   hidden: [256, 256]
   activation: ReLU
