@@ -13,6 +13,7 @@ from drlr.envs import make_env
 from drlr.evaluation import evaluate_policies
 from drlr.losses import Algorithm
 from drlr.safe_io import require_code_allowed
+from drlr.selection import refresh_selector
 from drlr.trainer import build_algorithm, load_run_demos, plain, run_reference, seed_everything
 
 
@@ -37,6 +38,7 @@ def load_agent(
     algorithm = build_algorithm(cfg, obs_dim, action_spec, demos, reference)
     algorithm.loss.load_state_dict(state["loss"])
     algorithm.exploration_policy.load_state_dict(state["policy"])
+    refresh_selector(algorithm.exploration_policy)  # the cached demo-side value of the new weights
     return algorithm, cfg, ckpt, state
 
 

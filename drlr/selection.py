@@ -161,6 +161,14 @@ def nearest_demo_states(
     return demo_states[idx]
 
 
+def refresh_selector(policy: nn.Module) -> None:
+    """Recompute the cached demo-side value of every :class:`ActionSelector` in ``policy``
+    (after new weights were loaded into it); a no-op for policies without one."""
+    for module in policy.modules():
+        if isinstance(module, ActionSelector):
+            module.refresh_demo_value()
+
+
 def critic_values(
     critic: nn.Module,
     params: TensorDictBase,
@@ -271,8 +279,9 @@ class ActionSelector(TensorDictModuleBase):
         demo = demo_states if demo_states is not None else torch.zeros(0, 0)
         self.register_buffer("demo_states", demo.detach().clone())
         self.register_buffer("whitener", None if whitener is None else whitener.detach().clone())
-        # mean Q'(s'_j, mu(s'_j)) over a demo batch, refreshed once per update round (NaN: not yet)
-        self.register_buffer("demo_value", torch.full((), float("nan")))
+        # mean Q'(s'_j, mu(s'_j)) over a demo batch, refreshed once per update round (NaN: not yet);
+        # not in the state dict (derived from the weights), but shipped to workers with them
+        self.register_buffer("demo_value", torch.full((), float("nan")), persistent=False)
         self.in_keys = list(
             dict.fromkeys([*rl_policy.in_keys, *reference.in_keys, observation_key])
         )

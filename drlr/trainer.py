@@ -48,6 +48,7 @@ from drlr.hooks import (
 from drlr.loggers import make_logger
 from drlr.losses import Algorithm, BuildContext, make_algorithm
 from drlr.reference_eval import log_reference_at_start
+from drlr.selection import refresh_selector
 from drlr.updates import AlgorithmStepper
 
 DEFAULT_REPLAY_CAPACITY = 1_000_000
@@ -365,6 +366,7 @@ class TrainingRun:
             )
         self.algorithm.loss.load_state_dict(state["loss"])
         self.algorithm.exploration_policy.load_state_dict(state["policy"])
+        refresh_selector(self.algorithm.exploration_policy)
         self.stepper.load_state_dict(state["stepper"])
         self.trainer._optim_count = state["optim_count"]
         self.collection_log.load_state_dict(

@@ -262,3 +262,21 @@ def test_selector_state_dict_round_trip():
     obs = TensorDict({"observation": torch.randn(5, 2)}, [5])
     out_a, out_b = a(obs.clone()), b(obs.clone())
     assert torch.equal(out_a["q_ref"], out_b["q_ref"]) and torch.equal(out_a["q_rl"], out_b["q_rl"])
+
+
+def test_cached_demo_value_follows_the_target_critic_after_a_refresh():
+    from drlr.selection import refresh_selector
+
+    loss = make_loss()
+    sel = selector("drlr", loss=loss)  # demo states s0 = 0, mu = 2: demo value 2
+    obs = TensorDict({"observation": torch.zeros(1, 2)}, [1])
+    assert torch.isnan(sel.demo_value)  # not computed yet: evaluated at this step
+    assert float(sel(obs.clone())["q_ref"]) == 2.0
+    refresh_selector(torch.nn.ModuleList([sel]))
+    assert float(sel.demo_value) == 2.0
+    with torch.no_grad():  # new target weights (a soft update, a loaded checkpoint)
+        loss.target_qvalue_network_params["module", "bias"].add_(-3.0)
+    assert float(sel(obs.clone())["q_ref"]) == 2.0  # the cached value until the next refresh
+    refresh_selector(sel)
+    assert float(sel(obs.clone())["q_ref"]) == -1.0
+    assert "demo_value" not in sel.state_dict()  # derived from the weights, not saved
