@@ -181,7 +181,7 @@ def critic_values(
     Batched matmuls over the stacked ``params`` where the critic's structure allows
     (:func:`drlr.critic_ensemble.stacked_critic`), else ``vmap`` over parameter swaps.
     """
-    stacked = stacked_critic(critic) if action_key == "action" else None
+    stacked = stacked_critic(critic)
     if stacked is not None:
         obs = obs_td.get("observation")
         batch = obs.shape[:-1]

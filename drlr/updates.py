@@ -47,14 +47,10 @@ class AlgorithmStepper(OptimizationStepper):
             return batch
         return batch[batch["index"] >= 0]  # rows from the demo storage carry index -1
 
-    def _skip_actor_terms(self, active: list) -> bool:
+    def _actor_terms_unused(self, active: list) -> bool:
         """Whether no optimiser stepping this time reads the loss's actor terms."""
         keys = getattr(self.algorithm.loss, "actor_output_keys", ())
-        stepped = {k for g in active for k in g.loss_keys}
-        skip = bool(keys) and not stepped.intersection(keys)
-        if hasattr(self.algorithm.loss, "skip_actor_terms"):
-            self.algorithm.loss.skip_actor_terms = skip
-        return skip and hasattr(self.algorithm.loss, "skip_actor_terms")
+        return bool(keys) and not {k for g in active for k in g.loss_keys}.intersection(keys)
 
     def step(self, trainer: Trainer, sub_batch: TensorDictBase) -> TensorDictBase:
         batch = self._loss_batch(sub_batch)
@@ -63,12 +59,14 @@ class AlgorithmStepper(OptimizationStepper):
             for g in self.algorithm.optimizers.values()
             if self.optimizer_step_count % g.interval == 0
         ]
-        skipped = self._skip_actor_terms(active)
+        loss, skipped = self.algorithm.loss, self._actor_terms_unused(active)
+        if skipped:  # only losses that declare actor_output_keys (drlr's) read the flag
+            loss.skip_actor_terms = True
         try:
-            losses = self.algorithm.loss(batch)
+            losses = loss(batch)
         finally:
-            if hasattr(self.algorithm.loss, "skip_actor_terms"):
-                self.algorithm.loss.skip_actor_terms = False
+            if skipped:
+                loss.skip_actor_terms = False
         total = sum(losses[k] for g in active for k in g.loss_keys)
         total.backward()
         self._finite = self._finite & torch.isfinite(total.detach())
