@@ -19,6 +19,7 @@ configure both the loss and the acting :class:`~drlr.selection.ActionSelector`.
 from __future__ import annotations
 
 from collections.abc import Mapping
+from functools import partial
 from typing import Any
 
 from tensordict.nn import TensorDictModuleBase, TensorDictSequential
@@ -201,57 +202,16 @@ def _td3_family(
     )
 
 
-@register_algorithm("sac")
-def build_sac(
-    algo_cfg: Mapping[str, Any], obs_dim: int, action_spec: Bounded, ctx: BuildContext
-) -> Algorithm:
-    """Soft Actor-Critic: TorchRL's SAC loss (as :class:`DRLRLoss` with no selection), twin critics."""
-    return _sac_family("sac", algo_cfg, obs_dim, action_spec, ctx)
-
-
-@register_algorithm("td3")
-def build_td3(
-    algo_cfg: Mapping[str, Any], obs_dim: int, action_spec: Bounded, ctx: BuildContext
-) -> Algorithm:
-    """TD3: TorchRL's TD3 loss (as :class:`IBRLLoss` with no selection), Gaussian exploration."""
-    return _td3_family("td3", algo_cfg, obs_dim, action_spec, ctx)
-
-
-@register_algorithm("drlr")
-def build_drlr(
-    algo_cfg: Mapping[str, Any], obs_dim: int, action_spec: Bounded, ctx: BuildContext
-) -> Algorithm:
-    """DRLR (Ours_SAC): SAC with the paper's selection in the bootstrap and while acting."""
-    return _sac_family("drlr", algo_cfg, obs_dim, action_spec, ctx)
-
-
-@register_algorithm("ibrl_sac")
-def build_ibrl_sac(
-    algo_cfg: Mapping[str, Any], obs_dim: int, action_spec: Bounded, ctx: BuildContext
-) -> Algorithm:
-    """IBRL_SAC: SAC with IBRL's per-sample selection."""
-    return _sac_family("ibrl_sac", algo_cfg, obs_dim, action_spec, ctx)
-
-
-@register_algorithm("rlpd")
-def build_rlpd(
-    algo_cfg: Mapping[str, Any], obs_dim: int, action_spec: Bounded, ctx: BuildContext
-) -> Algorithm:
-    """RLPD: SAC on 50/50 demo/online batches, LayerNorm critic ensemble, no reference policy."""
-    return _sac_family("rlpd", algo_cfg, obs_dim, action_spec, ctx)
-
-
-@register_algorithm("ibrl")
-def build_ibrl(
-    algo_cfg: Mapping[str, Any], obs_dim: int, action_spec: Bounded, ctx: BuildContext
-) -> Algorithm:
-    """IBRL_TD3: TD3 with a RED-Q ensemble and IBRL's selection (acting and bootstrap)."""
-    return _td3_family("ibrl", algo_cfg, obs_dim, action_spec, ctx)
-
-
-@register_algorithm("drlr_td3")
-def build_drlr_td3(
-    algo_cfg: Mapping[str, Any], obs_dim: int, action_spec: Bounded, ctx: BuildContext
-) -> Algorithm:
-    """Ours_TD3: IBRL's TD3 settings with DRLR's selection rule."""
-    return _td3_family("drlr_td3", algo_cfg, obs_dim, action_spec, ctx)
+# Every method is one of the two loss families; what tells them apart is its algo config
+# (configs/algo/<name>.yaml): the rule, the ensemble, the demo rows, UTD (see the module docstring).
+FAMILIES = {
+    "sac": _sac_family,  # TorchRL's SAC maths, twin critics, no demos
+    "drlr": _sac_family,  # Ours_SAC: the paper's rule in the bootstrap and while acting
+    "ibrl_sac": _sac_family,  # IBRL_SAC: IBRL's per-sample rule
+    "rlpd": _sac_family,  # 50/50 demo/online batches, LayerNorm ensemble, no reference
+    "td3": _td3_family,  # TorchRL's TD3 maths, Gaussian exploration, no demos
+    "ibrl": _td3_family,  # IBRL_TD3: RED-Q ensemble, IBRL's rule
+    "drlr_td3": _td3_family,  # Ours_TD3: IBRL's TD3 settings, DRLR's rule
+}
+for _name, _family in FAMILIES.items():
+    register_algorithm(_name)(partial(_family, _name))
