@@ -3,12 +3,14 @@
 ::
 
     drlr train [hydra overrides]                 train (default: SAC on Pendulum-v1, a few minutes)
+    drlr train -m env=a,b algo=x,y seed=10,11    a sweep: every cell of the grid, one process per core
     drlr eval checkpoint=<run dir> [episodes=N video=true policy=rl|hybrid allow_code=false]
     drlr convert checkpoint=<run dir you trust>  rewrite an older run's checkpoints in the safe form
     drlr demos record env=<task> n=10 [out=<dir> noise=0.1 quality=expert seed=0 env.<key>=...]
     drlr expert env=<task> [episodes=50 noise=0 seed=0 video=<file.mp4> env.<key>=...]
     drlr ref train env=<task> demos=<dataset> [ref=bc|td3bc out=<file> seed=0]
     drlr bench [env=HalfCheetah-v5,open_drawer algos=sac,drlr frames=600 rounds=3 cores=0,1]
+    drlr export checkpoint=<run dir> format=onnx|torchscript out=<file> [policy=rl|hybrid]
 
 Errors in the input (unknown keys, bad files, bad values) end with one line on stderr and exit
 status 2; nothing already on disk is modified. Opening a run (``eval``, ``train resume=``) never
@@ -90,6 +92,10 @@ def cmd_train(args: Sequence[str]) -> int:
     from drlr.config import compose
     from drlr.trainer import TrainingRun
 
+    if args and args[0] in ("-m", "--multirun"):
+        from drlr.sweep import run_sweep
+
+        return run_sweep(args[1:], ["drlr", "train", *args])
     allow_code, args = _allow_code(args)
     _check_resumed_config(args, allow_code)
     cfg = compose(args)
@@ -252,6 +258,12 @@ def cmd_bench(args: Sequence[str]) -> int:
     return 0
 
 
+def cmd_export(args: Sequence[str]) -> int:
+    from drlr.export_cli import export_command
+
+    return export_command(args)
+
+
 COMMANDS: dict[str, tuple[Callable[[Sequence[str]], int], str]] = {
     "train": (
         cmd_train,
@@ -280,6 +292,10 @@ COMMANDS: dict[str, tuple[Callable[[Sequence[str]], int], str]] = {
     "bench": (
         cmd_bench,
         "training-loop speed against a raw-PyTorch floor: drlr bench [env=HalfCheetah-v5 algos=sac,drlr frames=600 rounds=3]",
+    ),
+    "export": (
+        cmd_export,
+        "a standalone ONNX / TorchScript policy file: drlr export checkpoint=<run dir> format=onnx out=<file> [policy=rl|hybrid]",
     ),
 }
 
@@ -314,7 +330,11 @@ def _quiet_libraries() -> None:
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
-    ns = parser.parse_args(argv)
+    ns, extra = parser.parse_known_args(argv)
+    if extra and (ns.command != "train" or any(a not in ("-m", "--multirun") for a in extra)):
+        parser.error(f"unrecognized arguments: {' '.join(extra)}")
+    if extra:  # `drlr train -m ...`: argparse leaves the flag out of the remainder
+        ns.args = ["-m", *[a for a in ns.args if a not in ("-m", "--multirun")]]
     if ns.command is None:
         parser.print_help()
         return EXIT_BAD_INPUT

@@ -1,0 +1,130 @@
+"""`drlr train -m`: the grid, the sweep record, and resuming a killed sweep without redoing cells."""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import yaml
+
+from drlr import DrlrError
+from drlr.cli import main
+from drlr.sweep import CellLock, cell_state, checkpoint_frames, parse_grid
+
+TINY = [
+    "env=pendulum",
+    "algo=sac",
+    "total_frames=400",
+    "checkpoint.interval=100",
+    "eval.interval=0",
+    "log_interval=100",
+    "logger=csv",
+    "algo.batch_size=32",
+    "algo.actor_net.hidden=[32]",
+    "algo.critic_net.hidden=[32]",
+]
+
+
+def test_grid_is_the_cartesian_product_in_command_order():
+    grid = parse_grid(["env=open_drawer,bucket_loading", "total_frames=10", "seed=range(10,12)"])
+    assert grid.common == ["total_frames=10"]
+    assert grid.swept == ["env", "seed"]
+    assert [c.name for c in grid.cells] == [
+        "open_drawer-10",
+        "open_drawer-11",
+        "bucket_loading-10",
+        "bucket_loading-11",
+    ]
+    assert grid.cells[2].overrides == ["env=bucket_loading", "seed=10"]
+
+
+@pytest.mark.parametrize(
+    "args, needle",
+    [
+        (["seed=1"], "at least one sweep override"),
+        (["seed=1,2", "run_dir=x"], "sweep.dir"),
+        (["seed=1,2", "sweep.jobz=2"], "unknown sweep option"),
+        (["seed=1,2", "algo=sac,sac"], "same run dir name"),
+    ],
+)
+def test_bad_grids_are_one_line(args, needle):
+    with pytest.raises(DrlrError, match=needle):
+        parse_grid(args)
+
+
+def test_unknown_key_fails_before_anything_is_written(tmp_path, capsys):
+    sweep_dir = tmp_path / "sweep"
+    code = main(["train", "-m", "seed=1,2", "algo.no_such_key=1", f"sweep.dir={sweep_dir}"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and "no_such_key" in err[0]
+    assert not sweep_dir.exists()
+
+
+def test_a_cell_locked_by_another_process_is_left_alone(tmp_path, capsys):
+    sweep_dir = tmp_path / "sweep"
+    sweep_dir.mkdir()
+    locks = [CellLock(sweep_dir, name) for name in ("1", "2")]
+    assert all(lock.acquire() for lock in locks)
+    try:
+        code = main(["train", "-m", "seed=1,2", *TINY, f"sweep.dir={sweep_dir}"])
+    finally:
+        for lock in locks:
+            lock.release()
+    out = capsys.readouterr().out
+    assert code == 1 and out.count("running in another process") == 2
+    assert not (sweep_dir / "1").exists() and not (sweep_dir / "2").exists()
+
+
+def _digest(folder: Path) -> str:
+    h = hashlib.sha256()
+    for path in sorted(folder.rglob("*")):
+        if path.is_file():
+            h.update(str(path.relative_to(folder)).encode() + path.read_bytes())
+    return h.hexdigest()
+
+
+def test_killed_sweep_resumes_without_redoing_the_finished_cell(tmp_path):
+    sweep_dir = tmp_path / "sweep"
+    cmd = [sys.executable, "-m", "drlr.cli", "train", "-m", "seed=1,2", *TINY]
+    cmd += [f"sweep.dir={sweep_dir}", "sweep.jobs=1"]
+    first, second = sweep_dir / "1", sweep_dir / "2"
+    proc = subprocess.Popen(
+        cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, start_new_session=True
+    )
+    deadline = time.monotonic() + 240
+    try:
+        while time.monotonic() < deadline:  # kill once cell 1 is done and cell 2 is part-way
+            frames = checkpoint_frames(second) if second.exists() else None
+            if frames is not None and cell_state(first) == "complete":
+                break
+            assert proc.poll() is None, proc.stdout.read().decode()
+            time.sleep(0.1)
+        else:
+            pytest.fail("the sweep did not reach the second cell in time")
+    finally:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
+    assert cell_state(second) == "resume", "cell 2 finished before the kill; make it longer"
+    finished = _digest(first)
+
+    out = subprocess.run(cmd, capture_output=True, text=True, timeout=240)
+    assert out.returncode == 0, out.stdout + out.stderr
+    assert "2 cells" in out.stdout and "1 complete, 1 to resume, 0 to start" in out.stdout
+    assert _digest(first) == finished  # the finished cell was not touched
+    assert cell_state(second) == "complete" and checkpoint_frames(second) == 400
+    log = (sweep_dir / "logs" / "2.log").read_text()
+    assert log.count(" fresh on core ") == 1 and log.count(" resume on core ") == 1
+    record = yaml.safe_load((sweep_dir / "sweep.yaml").read_text())
+    assert [c["name"] for c in record["cells"]] == ["1", "2"] and len(record["commands"]) == 2
+    steps = [
+        int(float(line.split(",")[0]))
+        for line in (second / "metrics" / "scalars" / "train" / "fps.csv").read_text().splitlines()
+        if line
+    ]
+    assert steps[-1] >= 300
