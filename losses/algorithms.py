@@ -14,6 +14,11 @@ the :class:`~drlr.losses.factory.BuildContext` (reference policy, demo states, t
 
 The selection keys (``rule``, ``beta``, ``k``, ``metric``, ``compare_batch_size``)
 configure both the loss and the acting :class:`~drlr.selection.ActionSelector`.
+
+Beyond the paper (``docs/beyond-the-paper.md``; every key off by default, so ``algo=drlr`` is the
+paper's method): ``bc_weight`` / ``bc_anneal`` (Q-filtered behaviour cloning, Nair et al. 2018,
+the ``loss_bc`` term of the actor optimiser) and ``demos_in_critic`` (RLPD's symmetric sampling for
+the critic) on both families; ``drlr_qfilter`` is DRLR with both.
 """
 
 from __future__ import annotations
@@ -32,6 +37,7 @@ from drlr.losses.drlr import DRLRLoss
 from drlr.losses.factory import (
     Algorithm,
     BuildContext,
+    OptimizerGroup,
     actor_critic_optimizers,
     gaussian_exploration,
     net_config,
@@ -114,6 +120,27 @@ def _policies(
     return selector, actor, {"rl": actor, "hybrid": selector}
 
 
+def _beyond_paper(algo_cfg: Mapping[str, Any]) -> dict[str, Any]:
+    """The loss options beyond the paper (absent keys: off, as in the paper)."""
+    demos_in_critic = bool(algo_cfg.get("demos_in_critic", False))
+    if demos_in_critic and not algo_cfg.get("demo_batch_size", 0):
+        raise DrlrError(
+            f"algo {algo_cfg['name']!r}: demos_in_critic needs demo rows in the batch: set demo_batch_size > 0"
+        )
+    return {
+        "demos_in_critic": demos_in_critic,
+        "bc_weight": float(algo_cfg.get("bc_weight", 0.0)),
+        "bc_anneal": algo_cfg.get("bc_anneal", "none"),
+    }
+
+
+def _with_bc(groups: dict[str, OptimizerGroup], loss) -> dict[str, OptimizerGroup]:
+    """The actor optimiser also steps on ``loss_bc`` when the loss computes it."""
+    if loss.bc_weight > 0:
+        groups["actor"].loss_keys = [*groups["actor"].loss_keys, "loss_bc"]
+    return groups
+
+
 def _target_entropy(algo_cfg: Mapping[str, Any], act_dim: int) -> float | str:
     value = algo_cfg.get("target_entropy", "auto")
     return -act_dim / 2 if value == "half" else value
@@ -142,6 +169,7 @@ def _sac_family(
         target_entropy=_target_entropy(algo_cfg, act_dim),
         action_spec=action_spec,
         **sel,
+        **_beyond_paper(algo_cfg),
     )
     loss.make_value_estimator(ValueEstimators.TD0, gamma=algo_cfg["gamma"])
     updater = FusedSoftUpdate(loss, tau=algo_cfg["tau"])  # before the selector reads the targets
@@ -151,7 +179,9 @@ def _sac_family(
         loss=loss,
         exploration_policy=exploration,
         eval_policy=evaluation,
-        optimizers=sac_optimizers(loss, algo_cfg, algo_cfg.get("actor_update_interval", 1)),
+        optimizers=_with_bc(
+            sac_optimizers(loss, algo_cfg, algo_cfg.get("actor_update_interval", 1)), loss
+        ),
         tau=algo_cfg["tau"],
         reads_demo_rows=True,  # the loss weights demo rows itself (no boolean indexing)
         extras={"demo_gaussian": _demo_gaussian(algo_cfg, ctx), "eval_policies": eval_policies},
@@ -180,6 +210,7 @@ def _td3_family(
         noise_clip=algo_cfg["noise_clip"],
         loss_function=algo_cfg.get("loss_function", "l2"),
         **sel,
+        **_beyond_paper(algo_cfg),
     )
     loss.make_value_estimator(ValueEstimators.TD0, gamma=algo_cfg["gamma"])
     updater = FusedSoftUpdate(loss, tau=algo_cfg["tau"])  # before the selector reads the targets
@@ -194,7 +225,7 @@ def _td3_family(
         loss=loss,
         exploration_policy=exploration,
         eval_policy=evaluation,
-        optimizers=actor_critic_optimizers(loss, algo_cfg, interval),
+        optimizers=_with_bc(actor_critic_optimizers(loss, algo_cfg, interval), loss),
         tau=algo_cfg["tau"],
         reads_demo_rows=True,  # the loss weights demo rows itself (no boolean indexing)
         extras={"demo_gaussian": _demo_gaussian(algo_cfg, ctx), "eval_policies": eval_policies},
@@ -207,6 +238,7 @@ def _td3_family(
 FAMILIES = {
     "sac": _sac_family,  # TorchRL's SAC maths, twin critics, no demos
     "drlr": _sac_family,  # Ours_SAC: the paper's rule in the bootstrap and while acting
+    "drlr_qfilter": _sac_family,  # beyond the paper: drlr + Q-filtered BC + demo rows in the critic
     "ibrl_sac": _sac_family,  # IBRL_SAC: IBRL's per-sample rule
     "rlpd": _sac_family,  # 50/50 demo/online batches, LayerNorm ensemble, no reference
     "td3": _td3_family,  # TorchRL's TD3 maths, Gaussian exploration, no demos

@@ -9,12 +9,17 @@
 - the demo rows of a mixed batch (``is_demo`` True and ``index`` < 0): they serve the ``drlr`` comparison
   (mean Q'(s', mu(s')) over the demo rows' next states) and are split off before the loss terms
   unless ``demos_in_loss`` (RLPD), so the actor and critics run on the online rows only;
-- detached diagnostics of the last bootstrap (``bootstrap_*`` entries of the loss output).
+- detached diagnostics of the last bootstrap (``bootstrap_*`` entries of the loss output);
+- two options beyond the paper (off by default; ``docs/beyond-the-paper.md``):
+  ``demos_in_critic`` (the demo rows train the critic, RLPD's symmetric sampling, while the actor
+  and temperature stay on the online rows) and the Q-filtered behaviour-cloning term
+  ``loss_bc`` of Nair et al. 2018 (``bc_weight``, ``bc_anneal``; :meth:`_bc_loss`).
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any
 
@@ -44,6 +49,7 @@ _VMAP_CRITIC_CALLS = {
     "_vmap_qnetwork00": True,
     "_vmap_qvalue_network00": True,
 }
+BC_ANNEALS = ("none", "selection")
 
 
 @dataclass
@@ -112,8 +118,21 @@ class BootstrapSelectionMixin:
         beta: float,
         num_min: int,
         demos_in_loss: bool,
+        demos_in_critic: bool = False,
+        bc_weight: float = 0.0,
+        bc_anneal: str = "none",
     ) -> None:
         check_rule(rule)
+        if bc_weight < 0:
+            raise DrlrError(
+                f"bc_weight must be >= 0 (0 turns the Q-filtered BC term off), got {bc_weight}"
+            )
+        if bc_anneal not in BC_ANNEALS:
+            raise DrlrError(f"unknown bc_anneal {bc_anneal!r}: use one of {BC_ANNEALS}")
+        if bc_anneal == "selection" and rule == "none":
+            raise DrlrError(
+                "bc_anneal='selection' needs a selection rule (it scales by the reference-selection fraction)"
+            )
         if rule != "none" and reference is None:
             raise DrlrError(f"selection rule {rule!r} needs a reference policy: train or load one")
         if rule == "drlr_nearest" and demo_states is None:
@@ -123,6 +142,9 @@ class BootstrapSelectionMixin:
         self.__dict__["reference"] = reference  # frozen, outside parameters() and state_dict()
         self.rule, self.k, self.beta, self.num_min = rule, k, beta, num_min
         self.compare_batch_size, self.demos_in_loss = compare_batch_size, demos_in_loss
+        self.demos_in_critic = demos_in_critic
+        self.bc_weight, self.bc_anneal = float(bc_weight), bc_anneal
+        self._critic_term = False  # True while the critic loss reads the row weights
         demo = None if demo_states is None else demo_states.detach().clone()
         self.register_buffer("demo_states", demo, persistent=False)
         self.register_buffer("whitener", whitener, persistent=False)
@@ -138,22 +160,36 @@ class BootstrapSelectionMixin:
         return online_weight(tensordict, self.tensor_keys.is_demo, self.tensor_keys.index)
 
     def _maybe_get_priority_weight(self, tensordict: TensorDictBase) -> torch.Tensor | None:
-        """Priority weights times the online mask: demo rows do not train unless ``demos_in_loss``."""
+        """Priority weights times the online mask: demo rows do not train unless ``demos_in_loss``
+        (every term) or ``demos_in_critic`` (the critic term only)."""
         weights = super()._maybe_get_priority_weight(tensordict)
-        online = None if self.demos_in_loss else self._online_weight(tensordict)
+        demos_train = self.demos_in_loss or (self.demos_in_critic and self._critic_term)
+        online = None if demos_train else self._online_weight(tensordict)
         if online is None:
             return weights
         return online if weights is None else weights * online
+
+    @contextmanager
+    def _critic_rows(self) -> Iterator[None]:
+        """While the critic loss runs: with ``demos_in_critic`` its row weights keep the demo rows."""
+        self._critic_term = True
+        try:
+            yield
+        finally:
+            self._critic_term = False
 
     # -- mixed batches -----------------------------------------------------------------------------
     def _forward_mixed(self, tensordict: TensorDictBase, base_forward) -> TensorDictBase:
         """Run the base loss on the rows that train; demo rows only serve the comparison.
 
-        Unless ``demos_in_loss``, the demo rows of a mixed batch are split off before the loss
-        terms (their weight there is 0, so the losses are those of the online rows alone); their
-        next states are kept for the ``drlr`` comparison. The ``td_error`` priority is written
-        back for every row of ``tensordict`` (0 on demo rows). The split is one boolean index
-        (a host sync on a GPU, free on a CPU).
+        Unless ``demos_in_loss`` or ``demos_in_critic``, the demo rows of a mixed batch are split
+        off before the loss terms (their weight there is 0, so the losses are those of the online
+        rows alone); their next states are kept for the ``drlr`` comparison. With
+        ``demos_in_critic`` every row reaches the loss and the row weights (online mask) keep the
+        actor and temperature terms on the online rows. The ``td_error`` priority is written
+        back for every row of ``tensordict`` (0 on split-off demo rows). The split is one boolean
+        index (a host sync on a GPU, free on a CPU). With ``bc_weight > 0`` the Q-filtered BC
+        term (:meth:`_bc_loss`) is added on every row of ``tensordict``.
         """
         self._demo_next_obs = None
         online = self._online_weight(tensordict)
@@ -161,7 +197,8 @@ class BootstrapSelectionMixin:
         if mask is not None and not bool(mask.all()):
             obs_key = ("next", self.tensor_keys.observation)
             self._demo_next_obs = tensordict.get(obs_key)[~mask]
-        if mask is not None and self._demo_next_obs is not None and not self.demos_in_loss:
+        split = not (self.demos_in_loss or self.demos_in_critic)
+        if mask is not None and self._demo_next_obs is not None and split:
             rows = tensordict[mask]
         else:
             rows, mask = tensordict, None
@@ -175,7 +212,71 @@ class BootstrapSelectionMixin:
             full[mask] = priority
             tensordict.set(self.tensor_keys.priority, full)
         self._add_diagnostics(out, self._last_target, rows)
+        if self.bc_weight > 0 and not self.skip_actor_terms:
+            loss_bc, filtered = self._bc_loss(tensordict)
+            out.set("loss_bc", loss_bc)
+            out.set("bc_filtered", filtered)
         return out
+
+    # -- Q-filtered behaviour cloning --------------------------------------------------------------
+    def _bc_loss(self, tensordict: TensorDictBase) -> tuple[torch.Tensor, torch.Tensor]:
+        r"""Q-filtered behaviour cloning (Nair et al. 2018, "Overcoming exploration in reinforcement
+        learning with demonstrations", ICRA 2018, arXiv:1709.10089: the behaviour cloning loss and
+        its Q-filter), on every row of the (mixed) batch:
+
+        .. math::
+
+            L_{BC} = w\, c\, \frac{1}{B} \sum_i \mathbb{1}\bigl[Q'(s_i, a^*_i) > Q'(s_i, \pi(s_i))\bigr]
+                \, \lVert \pi(s_i) - a^*_i \rVert^2
+
+        - a*_i: the row's own action on demo rows (``is_demo`` True: the demonstrator's action,
+          demo-storage rows and demo transitions prefilled into replay alike), mu(s_i) on the
+          other rows (no term there without a reference policy);
+        - pi(s_i): pi's deterministic action (for SAC the tanh of the Gaussian mean scaled to the
+          action box, what evaluation deploys; for TD3 the actor's output), the only path of the
+          gradient;
+        - the filter is per row, as in Nair et al. (Q-filter), for every rule, DRLR's batch rule
+          included: Q' is the target critic reduced as in the bootstrap (min over the twins, or
+          over one random pair of an ensemble shared by both actions); it is computed under
+          ``no_grad`` with the reference, so no gradient reaches the critics or mu;
+        - w = ``bc_weight``; c = 1 (``bc_anneal="none"``) or, with ``"selection"``, the
+          ``bootstrap_ref_selected`` fraction of this gradient step (for ``drlr``, the batch
+          decision: 1 while the rule bootstraps with mu, 0 once pi's value beats the demo value).
+
+        Returns ``(loss_bc, bc_filtered)``: the term and the fraction of rows whose filter is on.
+        """
+        keys = self.tensor_keys
+        obs = tensordict.get(keys.observation)
+        with (
+            set_exploration_type(ExplorationType.DETERMINISTIC),
+            self.actor_network_params.to_module(self.actor_network, preserve_module_state=False),
+        ):
+            td = tensordict.select(*self.actor_network.in_keys, strict=False).copy()
+            pi = self.actor_network(td).get(keys.action)
+        with torch.no_grad():
+            is_demo = tensordict.get(keys.is_demo, None)
+            is_demo = (
+                torch.zeros(tensordict.shape, dtype=torch.bool, device=obs.device)
+                if is_demo is None
+                else is_demo.reshape(tensordict.shape)
+            )
+            demo_action = tensordict.get(keys.action)
+            if self.reference is not None:
+                a_star = torch.where(is_demo.unsqueeze(-1), demo_action, self._mu(obs))
+                has_target = torch.ones_like(is_demo)
+            else:
+                a_star, has_target = demo_action, is_demo
+            heads = random_heads(
+                self.target_qvalue_network_params.batch_size[0], self.num_min, obs.device
+            )
+            better = self._target_q(obs, a_star, heads) > self._target_q(obs, pi.detach(), heads)
+            keep = better & has_target
+        err = (pi - a_star).pow(2).sum(-1)
+        term = torch.where(keep, err, torch.zeros_like(err)).mean()
+        scale = self.bc_weight
+        if self.bc_anneal == "selection":
+            scale = scale * self._last_bootstrap["bootstrap_ref_selected"]
+        return scale * term, keep.float().mean().detach()
 
     # -- target critic -----------------------------------------------------------------------------
     def _target_q_all(self, obs: torch.Tensor, action: torch.Tensor) -> torch.Tensor:

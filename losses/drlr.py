@@ -39,6 +39,13 @@ class DRLRLoss(BootstrapSelectionMixin, SACLoss):
       they are computed on the online rows only (demo rows get weight 0) unless ``demos_in_loss``;
     - ``actor_q_reduction="mean"`` trains the actor on the mean over all critics (RLPD).
 
+    Beyond the paper (off by default, ``docs/beyond-the-paper.md``): ``demos_in_critic`` trains the
+    critic on the demo rows too (RLPD's symmetric sampling; they still serve the comparison, the
+    actor and temperature stay on the online rows); ``bc_weight`` > 0 adds the Q-filtered
+    behaviour-cloning term ``loss_bc`` of Nair et al. 2018 for the actor (see
+    :meth:`~drlr.losses.bootstrap.BootstrapSelectionMixin._bc_loss`; ``bc_anneal``), logged with
+    ``bc_filtered``.
+
     Keys (``loss.set_keys``): SACLoss's, plus ``is_demo`` (``[B, 1]`` bool, True on demo rows of
     the mixed batch) and ``observation`` (the state read by the reference and critic).
 
@@ -74,7 +81,8 @@ class DRLRLoss(BootstrapSelectionMixin, SACLoss):
 
     default_keys = _AcceptedKeys
     tensor_keys: _AcceptedKeys
-    actor_output_keys = ("loss_actor", "loss_alpha", "entropy")  # what skip_actor_terms leaves out
+    # what skip_actor_terms leaves out
+    actor_output_keys = ("loss_actor", "loss_alpha", "entropy", "loss_bc", "bc_filtered")
 
     def __init__(
         self,
@@ -91,6 +99,9 @@ class DRLRLoss(BootstrapSelectionMixin, SACLoss):
         num_min: int = 2,
         demos_in_loss: bool = False,
         actor_q_reduction: str = "min",
+        demos_in_critic: bool = False,
+        bc_weight: float = 0.0,
+        bc_anneal: str = "none",
         **sac_kwargs,
     ) -> None:
         sac_kwargs = self._base_kwargs(
@@ -108,7 +119,16 @@ class DRLRLoss(BootstrapSelectionMixin, SACLoss):
             beta=beta,
             num_min=num_min,
             demos_in_loss=demos_in_loss,
+            demos_in_critic=demos_in_critic,
+            bc_weight=bc_weight,
+            bc_anneal=bc_anneal,
         )
+
+    def qvalue_v2_loss(self, tensordict: TensorDictBase):
+        """SAC's critic loss (eq. crtic_update); its row weights keep the demo rows with
+        ``demos_in_critic``."""
+        with self._critic_rows():
+            return super().qvalue_v2_loss(tensordict)
 
     def _compute_target_v2(self, tensordict: TensorDictBase) -> torch.Tensor:
         """Eq. target_est_sac: ``[B]`` targets with a* from the rule and the RL sample's log-prob."""

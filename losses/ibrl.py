@@ -35,7 +35,10 @@ class IBRLLoss(BootstrapSelectionMixin, TD3Loss):
     (``actor_q_reduction="min"``, the default, as IBRL does), the mean (RED-Q) or TD3's first
     critic (``"first"``). Actor dropout and LayerNorm critics come from the networks
     (:class:`drlr.nets.NetConfig`); the target actor runs with dropout as in IBRL. Demo rows
-    (``is_demo``) are split off before the loss terms unless ``demos_in_loss``.
+    (``is_demo``) are split off before the loss terms unless ``demos_in_loss`` (or
+    ``demos_in_critic``: the critic only). ``bc_weight`` > 0 adds the Q-filtered behaviour-cloning
+    term ``loss_bc`` (Nair et al. 2018; see :class:`~drlr.losses.DRLRLoss` and
+    ``docs/beyond-the-paper.md``).
 
     Output: TD3's entries plus ``bootstrap_ref_selected``, ``bootstrap_q_ref``, ``bootstrap_q_rl``
     and ``target_value_mean`` (detached scalars); ``td_error`` ``[B]`` is written into the batch.
@@ -67,7 +70,7 @@ class IBRLLoss(BootstrapSelectionMixin, TD3Loss):
 
     default_keys = _AcceptedKeys
     tensor_keys: _AcceptedKeys
-    actor_output_keys = ("loss_actor",)  # what skip_actor_terms leaves out
+    actor_output_keys = ("loss_actor", "loss_bc", "bc_filtered")  # what skip_actor_terms leaves out
 
     def __init__(
         self,
@@ -84,6 +87,9 @@ class IBRLLoss(BootstrapSelectionMixin, TD3Loss):
         num_min: int = 2,
         demos_in_loss: bool = True,
         actor_q_reduction: str = "min",
+        demos_in_critic: bool = False,
+        bc_weight: float = 0.0,
+        bc_anneal: str = "none",
         **td3_kwargs,
     ) -> None:
         td3_kwargs = self._base_kwargs(
@@ -101,6 +107,9 @@ class IBRLLoss(BootstrapSelectionMixin, TD3Loss):
             beta=beta,
             num_min=num_min,
             demos_in_loss=demos_in_loss,
+            demos_in_critic=demos_in_critic,
+            bc_weight=bc_weight,
+            bc_anneal=bc_anneal,
         )
 
     def actor_loss(self, tensordict: TensorDictBase) -> tuple[torch.Tensor, dict]:
@@ -140,7 +149,8 @@ class IBRLLoss(BootstrapSelectionMixin, TD3Loss):
 
     def value_loss(self, tensordict: TensorDictBase) -> tuple[torch.Tensor, dict]:
         """Critic regression on the selected bootstrap (eq. IBRL_crtic_update)."""
-        weights = self._maybe_get_priority_weight(tensordict)
+        with self._critic_rows():
+            weights = self._maybe_get_priority_weight(tensordict)
         tensordict = tensordict.clone(False)
         with torch.no_grad():
             next_obs, a_rl = self._rl_candidate(tensordict)

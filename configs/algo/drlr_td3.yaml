@@ -28,6 +28,10 @@ k: 5                       # drlr_nearest: number of nearest demo states per sta
 metric: euclidean          # drlr_nearest distance: euclidean | mahalanobis (demo Gaussian)
 ridge: 1.0e-3              # ridge added to the demo covariance (relative to its mean variance)
 compare_batch_size: 128    # demo states drawn per acting step / update for the drlr rules
+# beyond the paper (docs/beyond-the-paper.md); off = the published method
+bc_weight: 0.0             # Q-filtered behaviour cloning (Nair et al. 2018) weight in the actor loss; 0 = off
+bc_anneal: none            # none | selection: scale bc_weight by the step's bootstrap_ref_selected
+demos_in_critic: false     # demo rows (demo_batch_size) also train the critic (RLPD); actor stays online
 actor_net:                 # policy network; IBRL uses actor dropout (paper Appendix table: 0.1)
   hidden: [256, 256]
   activation: ReLU

@@ -1,0 +1,43 @@
+# drlr_qfilter (BEYOND THE PAPER, docs/beyond-the-paper.md): DRLR (Ours_SAC) plus the
+# Q-filtered behaviour-cloning actor term of Nair et al. 2018 on the rows where mu (or the demo
+# action) beats pi under the target critic, and the demo rows in the critic loss (RLPD's symmetric
+# sampling). Everything else is configs/algo/drlr.yaml; algo=drlr stays the paper's method.
+name: drlr_qfilter
+gamma: 0.99                # discount factor (paper Appendix table)
+tau: 0.005                 # target-critic soft-update rate per gradient step (authors' code)
+actor_lr: 3.0e-4           # policy learning rate (paper Appendix table)
+critic_lr: 3.0e-4          # critic learning rate
+alpha_lr: 3.0e-4           # entropy-temperature learning rate
+alpha_init: null           # initial temperature; null = env task_defaults (drawer 0.1, bucket 0.01)
+fixed_alpha: null          # fixed temperature; null = env task_defaults (drawer learned, bucket fixed)
+target_entropy: auto       # learned-temperature target; auto = -|A| (authors' code), half = -|A|/2
+num_qvalue_nets: 2         # twin critics, target = min over them
+num_min: 2                 # target = min over a random subset of this many critics (all if fewer)
+loss_function: l2          # critic regression loss (eq. crtic_update: squared error)
+actor_q_reduction: min     # actor maximises the min over critics (min | mean)
+init_random_frames: 0      # no uniform-random warm-up: the selector acts from the first step (authors' code)
+utd: 1                     # gradient steps per env frame (paper: UTD 1)
+actor_update_interval: 1   # actor and temperature updated every k critic steps
+batch_size: 128            # online replay rows per gradient step (paper Appendix table)
+demo_batch_size: 128       # demo rows per step: the states s' of the DRLR comparison (authors' code)
+prefill_replay: 128         # first demo transitions copied into the online replay (authors' code)
+demos_in_loss: false       # demo rows only serve the comparison; critics train on replay (paper)
+grad_clip: 1.0             # gradient-norm clip per optimiser (authors' code)
+# selection (drlr.selection)
+uses_reference: true       # the trainer loads or trains a reference policy mu (ref=bc|td3bc)
+rule: drlr                 # drlr | drlr_per_sample | drlr_nearest | ibrl | ibrl_soft | none
+beta: 10.0                 # Boltzmann inverse temperature of ibrl_soft
+k: 5                       # drlr_nearest: number of nearest demo states per state
+metric: euclidean          # drlr_nearest distance: euclidean | mahalanobis (demo Gaussian)
+ridge: 1.0e-3              # ridge added to the demo covariance (relative to its mean variance)
+compare_batch_size: 128    # demo states drawn per acting step (and per update if demo_batch_size=0)
+# beyond the paper (docs/beyond-the-paper.md)
+bc_weight: 1.0             # Q-filtered behaviour cloning (Nair et al. 2018) weight in the actor loss; 0 = off
+bc_anneal: none            # none | selection: scale bc_weight by the step's bootstrap_ref_selected
+demos_in_critic: true      # demo rows (demo_batch_size) also train the critic (RLPD); actor stays online
+actor_net:                 # policy network (authors' code: 256-256 ReLU)
+  hidden: [256, 256]
+  activation: ReLU
+critic_net:                # Q network
+  hidden: [256, 256]
+  activation: ReLU
