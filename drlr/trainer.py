@@ -36,7 +36,7 @@ from drlr.data import (
     save_replay,
 )
 from drlr.envs import EnvFactory, make_env
-from drlr.evaluation import evaluate_policies
+from drlr.evaluation import evaluate_policies, evaluation_gaps
 from drlr.hooks import (
     CollectionLogHook,
     EvalCheckpointHook,
@@ -284,7 +284,7 @@ class TrainingRun:
 
     def run_evaluation(self, frames: int) -> dict[str, float]:
         """Evaluate every policy of the method (``rl``, and ``hybrid`` with a reference) from the
-        same initial states; logs ``eval/<policy>/<metric>``."""
+        same initial states; logs ``eval/<policy>/<metric>`` and ``eval/gap/<metric>``."""
         cfg = self.cfg
         video = self.run_dir / "videos" / f"eval-{frames:010d}.mp4" if cfg.eval.video else None
         results = evaluate_policies(
@@ -299,6 +299,7 @@ class TrainingRun:
         for name, (metrics, rollouts) in results.items():
             out.update({f"eval/{name}/{k}": v for k, v in metrics.items()})
             out[f"eval/{name}/q_return_bias"] = self._q_return_bias(rollouts)
+        out.update(evaluation_gaps({name: m for name, (m, _) in results.items()}))
         for k, v in out.items():
             self.logger.log_scalar(k, v, step=frames)
         for name in results if video is not None else ():
