@@ -1,0 +1,229 @@
+"""``drlr export``: a trained policy as one file that runs without drlr (docs/deploy.md).
+
+A tiny DRLR run on Pendulum (its own BC reference, 200 frames) is exported as the RL policy and
+as the hybrid, to ONNX and TorchScript. Each file is loaded in a fresh interpreter that never
+imports drlr (ONNX: not even torch), on observations the export check never saw, and its actions
+must equal the torch policy's (TorchRL's actor under deterministic exploration, and drlr's
+``ActionSelector`` called state by state) within 1e-5. A tiny IBRL run covers the TD3 family
+(deterministic actor with dropout, IBRL's rule); bad input ends with one line and exit 2.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from conftest import FAST
+from tensordict import TensorDict
+from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+from drlr.cli import main
+from drlr.config import compose
+from drlr.envs import make_env
+from drlr.inference import load_agent
+from drlr.trainer import TrainingRun
+
+TRAIN = [
+    *FAST,
+    "env=pendulum",
+    "logger=csv",
+    "collector.frames_per_batch=100",
+    "init_random_frames=100",
+    "ref.steps=20",
+    "reference.eval_episodes=0",
+    "eval.interval=0",
+    "checkpoint.interval=200",
+    "log_interval=100",
+    "total_frames=200",
+]
+SMALL_DEMO_BATCHES = ("algo.demo_batch_size=8", "algo.compare_batch_size=8")
+
+# Runs in a fresh interpreter: the file alone, with the deployment-side libraries only.
+LOADER = r"""
+import json, sys
+import numpy as np
+path, fmt, obs_file = sys.argv[1:4]
+obs = np.load(obs_file)
+if fmt == "onnx":
+    import onnxruntime as ort
+    session = ort.InferenceSession(path, providers=["CPUExecutionProvider"])
+    names = [o.name for o in session.get_outputs()]
+    outs = session.run(None, {"observation": obs})
+else:
+    import torch
+    module = torch.jit.load(path)
+    with torch.no_grad():
+        out = module(torch.from_numpy(obs))
+    outs = [t.numpy() for t in out] if isinstance(out, tuple) else [out.numpy()]
+    names = ["action", "ref_selected"][: len(outs)]
+np.save(obs_file + ".out.npy", outs[0])
+if len(outs) > 1:
+    np.save(obs_file + ".ref.npy", outs[1])
+mods = [m for m in ("drlr", "torchrl", "tensordict", "torch") if m in sys.modules]
+print(json.dumps({"names": names, "modules": mods}))
+"""
+
+
+def _demos(path: Path) -> Path:
+    env = make_env({"name": "Pendulum-v1", "max_episode_steps": 20}, seed=3)
+    torch.manual_seed(0)
+    ep = env.rollout(60, break_when_any_done=False)
+    env.close()
+    np.savez(
+        path,
+        observations=ep["observation"].numpy(),
+        actions=ep["action"].numpy(),
+        rewards=ep["next", "reward"].reshape(-1).numpy(),
+        terminations=ep["next", "terminated"].reshape(-1).numpy(),
+        truncations=ep["next", "truncated"].reshape(-1).numpy(),
+    )
+    return path
+
+
+def _train(root: Path, name: str, *overrides: str) -> Path:
+    run_dir = root / name
+    cfg = compose([*TRAIN, *overrides, f"demos.path={root / 'demos.npz'}", f"run_dir={run_dir}"])
+    assert TrainingRun(cfg).train()["frames"] == 200
+    return run_dir
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    """Tiny DRLR, IBRL (twin critics: a deterministic target) and SAC runs on Pendulum."""
+    root = tmp_path_factory.mktemp("export")
+    _demos(root / "demos.npz")
+    return {
+        "drlr": _train(root, "drlr", "algo=drlr", *SMALL_DEMO_BATCHES),
+        "ibrl": _train(root, "ibrl", "algo=ibrl", "algo.num_qvalue_nets=2", *SMALL_DEMO_BATCHES),
+        "sac": _train(root, "sac", "algo=sac"),
+    }
+
+
+def _fresh_observations() -> torch.Tensor:
+    """Pendulum states from another seed than the export check's, and some demo-like ones."""
+    env = make_env({"name": "Pendulum-v1", "max_episode_steps": 50}, seed=123)
+    torch.manual_seed(123)
+    obs = env.rollout(100, break_when_any_done=False)["observation"]
+    env.close()
+    return obs
+
+
+@torch.no_grad()
+def _torch_actions(run: Path, policy: str, obs: torch.Tensor):
+    """(actions, reference chosen) of the run's torch policy; the hybrid one state at a time
+    against the full demo mean of Q'(s', mu(s')) (the value the exported file stores)."""
+    algorithm, _, _, _ = load_agent(run)
+    with set_exploration_type(ExplorationType.DETERMINISTIC):
+        if policy == "rl":
+            td = TensorDict({"observation": obs}, obs.shape[:1])
+            return algorithm.eval_policy(td)["action"], None
+        selector = algorithm.extras["eval_policies"]["hybrid"]
+        if selector.rule == "drlr":
+            demo = selector.demo_states
+            selector.demo_value.copy_(selector._q(demo, selector._mu(demo), None).mean())
+        rows = [selector(TensorDict({"observation": o[None]}, [1])) for o in obs]
+    return torch.cat([r["action"] for r in rows]), torch.cat([r["ref_selected"] for r in rows])
+
+
+def _load_elsewhere(path: Path, fmt: str, obs: torch.Tensor, tmp_path: Path):
+    obs_file = tmp_path / f"{path.name}.obs.npy"
+    np.save(obs_file, obs.numpy())
+    res = subprocess.run(
+        [sys.executable, "-I", "-c", LOADER, str(path), fmt, str(obs_file)],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert res.returncode == 0, res.stderr[-2000:]
+    info = json.loads(res.stdout.strip().splitlines()[-1])
+    ref = Path(f"{obs_file}.ref.npy")
+    return np.load(f"{obs_file}.out.npy"), (np.load(ref) if ref.exists() else None), info
+
+
+def _export(capsys, *args: str) -> tuple[int, str, str]:
+    rc = main(["export", *args])
+    out = capsys.readouterr()
+    return rc, out.out, out.err
+
+
+@pytest.mark.parametrize("fmt", ["onnx", "torchscript"])
+def test_exported_drlr_policies_match_torch_without_drlr(runs, fmt, tmp_path, capsys):
+    if fmt == "onnx":
+        pytest.importorskip("onnxruntime", reason="pip install 'drlr[export]'")
+    obs = _fresh_observations()
+    for policy in ("rl", "hybrid"):
+        out = tmp_path / f"{policy}.{fmt}"
+        rc, stdout, err = _export(
+            capsys, f"checkpoint={runs['drlr']}", f"format={fmt}", f"policy={policy}", f"out={out}"
+        )
+        assert rc == 0, err
+        assert "checked:" in stdout and "p50" in stdout and "p99" in stdout, stdout
+        assert "over 1000 calls" in stdout
+        got, ref_selected, info = _load_elsewhere(out, fmt, obs, tmp_path)
+        assert "drlr" not in info["modules"] and "torchrl" not in info["modules"], info
+        if fmt == "onnx":
+            assert "torch" not in info["modules"], info  # onnxruntime and numpy only
+        expected, expected_ref = _torch_actions(runs["drlr"], policy, obs)
+        assert got.shape == (100, 1) and got.dtype == np.float32
+        assert np.abs(got - expected.numpy()).max() <= 1e-5
+        assert np.all(np.abs(got) <= 2.0)  # Pendulum's action box
+        if policy == "hybrid":
+            assert info["names"] == ["action", "ref_selected"]
+            np.testing.assert_array_equal(ref_selected, expected_ref.reshape(-1).numpy())
+            # the rule is exercised: both policies act on some of these states
+            assert 0 < ref_selected.sum() < len(ref_selected), ref_selected.sum()
+
+
+def test_td3_family_exports_the_deterministic_actor_and_ibrl_rule(runs, tmp_path, capsys):
+    obs = _fresh_observations()
+    for policy in ("rl", "hybrid"):
+        out = tmp_path / f"ibrl-{policy}.pt"
+        rc, stdout, err = _export(
+            capsys,
+            f"checkpoint={runs['ibrl']}",
+            "format=torchscript",
+            f"policy={policy}",
+            f"out={out}",
+        )
+        assert rc == 0, err
+        got, ref_selected, _ = _load_elsewhere(out, "torchscript", obs, tmp_path)
+        expected, expected_ref = _torch_actions(runs["ibrl"], policy, obs)
+        assert np.abs(got - expected.numpy()).max() <= 1e-5
+        if policy == "hybrid":
+            assert "Q'(s, mu(s)) > Q'(s, pi(s))" in stdout
+            np.testing.assert_array_equal(ref_selected, expected_ref.reshape(-1).numpy())
+
+
+def _one_line(rc: int, err: str, *needles: str) -> None:
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert rc == 2 and len(lines) == 1, lines
+    assert all(n in lines[0] for n in needles), lines[0]
+
+
+def test_bad_input_fails_with_one_line(runs, tmp_path, capsys):
+    out = tmp_path / "policy.onnx"
+    ckpt = f"checkpoint={runs['drlr']}"
+    _one_line(*_export(capsys, ckpt, "format=tflite", f"out={out}")[::2], "format='tflite'")
+    _one_line(*_export(capsys, ckpt, f"out={out}")[::2], "format=<onnx|torchscript>")
+    _one_line(*_export(capsys, ckpt, "format=torchscript")[::2], "out=<file>")
+    _one_line(*_export(capsys, ckpt, "format=torchscript", "policy=mu", f"out={out}")[::2], "mu")
+    missing = f"checkpoint={tmp_path / 'nope'}"
+    _one_line(*_export(capsys, missing, "format=torchscript", f"out={out}")[::2], "no checkpoint")
+    rc, _, err = _export(
+        capsys, f"checkpoint={runs['sac']}", "format=torchscript", "policy=hybrid", f"out={out}"
+    )
+    _one_line(rc, err, "policy=hybrid is not available for algo=sac")
+    # a corrupt checkpoint is refused by the safe loader (docs/security.md), nothing is written
+    bad = tmp_path / "bad"
+    (bad / "checkpoints" / "ckpt-0000000200").mkdir(parents=True)
+    (bad / "checkpoints" / "latest").write_text("ckpt-0000000200")
+    (bad / "checkpoints" / "ckpt-0000000200" / "state.pt").write_bytes(b"not a checkpoint")
+    rc, _, err = _export(capsys, f"checkpoint={bad}", "format=torchscript", f"out={out}")
+    _one_line(rc, err, "state.pt", "cannot read the checkpoint state")
+    assert not out.exists() and not list(tmp_path.glob(".policy.onnx.*"))
