@@ -4,7 +4,9 @@
   ``metadata.json``; no download), written by :func:`write_minari` and read by :func:`read_minari`.
   Flat ``.npz`` files import through :func:`read_npz`. Every dataset is checked against the env's
   specs by :func:`validate_demos` (shapes, dtypes, finiteness), with an error naming the file, the
-  field and the expected shape.
+  field and the expected shape. Dict observations (a Minari Dict space, ``observations/<entry>``
+  fields of an ``.npz``) are flattened by the env's layout (:mod:`drlr.envs.gym_obs`); a flat
+  dataset that names its layout (``obs_keys``) is checked against the env's.
 - **Online replay** (:func:`make_online_replay`) is TorchRL's prioritized buffer (the priority is
   the loss's ``td_error``), or its uniform buffer when ``alpha=0``, in RAM or memory-mapped.
 - **Demo storage** (:class:`DemoStorage`) is a separate fixed buffer.
@@ -36,6 +38,7 @@ from torchrl.data import (
 )
 
 from drlr import DrlrError
+from drlr.envs.gym_obs import Layout, describe, flatten_arrays, layout_names
 from drlr.safe_io import check_minari_metadata, load_pt
 
 TRANSITION_KEYS: tuple[Any, ...] = (
@@ -136,6 +139,49 @@ def validate_demos(
     return demos
 
 
+# ------------------------------------------------------------------------ observation layouts
+
+
+def _flatten_dict_obs(source: str, obs: Any, layout: Layout | None, field: str) -> torch.Tensor:
+    """A Dict observation field ``{entry: [T, ...]}`` flattened by the env's layout."""
+    if layout is None:
+        raise DrlrError(
+            f"{source}: field '{field}' is a Dict (entries {', '.join(sorted(obs))}) but the "
+            "env's observation is a flat vector; use a Dict-observation env (env=gym) or flat demos"
+        )
+    try:
+        return torch.as_tensor(flatten_arrays(obs, layout, batch_dims=1))
+    except KeyError as exc:
+        raise DrlrError(
+            f"{source}: field '{field}' has no entry {exc.args[0]!r}, which the env flattens "
+            f"({describe(layout)}); record the demos with that entry or set env.obs_keys"
+        ) from None
+    except ValueError as exc:
+        raise DrlrError(f"{source}: field '{field}': {exc}") from None
+
+
+def check_layout(source: str, declared: Sequence[str] | None, layout: Layout | None) -> None:
+    """A flat dataset that names its observation entries must name the env's, in its order."""
+    if declared is None:
+        return
+    declared, expected = [str(k) for k in declared], layout_names(layout)
+    if declared != expected:
+        raise DrlrError(
+            f"{source}: its observations are laid out as [{', '.join(declared)}] but the env "
+            f"flattens [{', '.join(expected) or 'a flat vector, no entries'}]: set "
+            f"env.obs_keys=[{','.join(declared)}] to train on the demos' layout, or re-record them"
+        )
+
+
+def _declared_keys(data_dir: Path) -> list[str] | None:
+    """``obs_keys`` of a dataset's metadata (written by ``drlr demos record``), if any."""
+    try:
+        value = json.loads((data_dir / "metadata.json").read_text()).get("obs_keys")
+        return json.loads(value) if isinstance(value, str) else value
+    except (OSError, ValueError):
+        return None
+
+
 # ----------------------------------------------------------------------------------------- Minari
 
 
@@ -200,8 +246,11 @@ def _episode_buffer(i: int, ep: TensorDictBase, buffer_cls: type) -> Any:
     )
 
 
-def read_minari(path: str | os.PathLike) -> TensorDict:
-    """Read a local Minari dataset into flat transitions (with an ``episode`` index column)."""
+def read_minari(path: str | os.PathLike, layout: Layout | None = None) -> TensorDict:
+    """Read a local Minari dataset into flat transitions (with an ``episode`` index column).
+
+    Dict observations are flattened by ``layout`` (the env's, :func:`drlr.envs.observation_layout`).
+    """
     from minari import MinariDataset
 
     data_dir = _data_dir(path)
@@ -215,8 +264,13 @@ def read_minari(path: str | os.PathLike) -> TensorDict:
             f"{path}: cannot read the Minari dataset ({type(exc).__name__}: {exc}); re-record it"
         ) from exc
     parts = []
+    if episodes and not isinstance(episodes[0].observations, dict):
+        check_layout(str(path), _declared_keys(data_dir), layout)
     for i, ep in enumerate(episodes):
-        obs = torch.as_tensor(np.asarray(ep.observations))
+        if isinstance(ep.observations, dict):
+            obs = _flatten_dict_obs(str(path), ep.observations, layout, "observations")
+        else:
+            obs = torch.as_tensor(np.asarray(ep.observations))
         if obs.ndim != 2:
             raise DrlrError(
                 f"{path}: episode {i} field 'observations' has shape {tuple(obs.shape)}, expected (T+1, obs_dim)"
@@ -241,19 +295,40 @@ def read_minari(path: str | os.PathLike) -> TensorDict:
 _NPZ_FIELDS = ("observations", "actions", "rewards", "terminations", "truncations")
 
 
-def read_npz(path: str | os.PathLike) -> TensorDict:
+def _npz_observations(path: str, arrays: dict[str, Any], field: str, layout: Layout | None):
+    """``field`` as a flat array: itself, or its ``field/<entry>`` arrays flattened by layout."""
+    if field in arrays:
+        return arrays[field]
+    entries = {k[len(field) + 1 :]: v for k, v in arrays.items() if k.startswith(f"{field}/")}
+    if not entries:
+        return None
+    return _flatten_dict_obs(path, entries, layout, field).numpy()
+
+
+def read_npz(path: str | os.PathLike, layout: Layout | None = None) -> TensorDict:
     """Import flat transitions from ``.npz``.
 
     Fields: ``observations [N, obs]``, ``actions [N, act]``, ``rewards [N]``, ``terminations [N]``,
     ``truncations [N]`` and optionally ``next_observations [N, obs]``. Without next observations,
     ``next_observation[i] = observations[i + 1]`` inside an episode; a truncated episode end has no
     successor and is dropped, a terminal one keeps its own observation (it is never bootstrapped).
+    Dict observations are ``observations/<entry> [N, ...]`` fields (and ``next_observations/<entry>``),
+    flattened by ``layout``; flat ``observations`` may name their layout in ``obs_keys`` (checked).
     """
     try:
         with np.load(path, allow_pickle=False) as f:
             arrays = {k: f[k] for k in f.files}
     except Exception as exc:
         raise DrlrError(f"{path}: cannot read the .npz file ({type(exc).__name__}: {exc})") from exc
+    for field in ("observations", "next_observations"):
+        obs = _npz_observations(str(path), arrays, field, layout)
+        if obs is not None:
+            dict_obs = field not in arrays
+            arrays = {k: v for k, v in arrays.items() if not k.startswith(f"{field}/")}
+            arrays[field] = obs
+            if not dict_obs and field == "observations" and "obs_keys" in arrays:
+                check_layout(str(path), arrays["obs_keys"].tolist(), layout)
+    arrays.pop("obs_keys", None)
     missing = [k for k in _NPZ_FIELDS if k not in arrays]
     if missing:
         raise DrlrError(
@@ -286,15 +361,22 @@ def read_npz(path: str | os.PathLike) -> TensorDict:
 
 
 def load_demos(
-    path: str | os.PathLike, obs_shape: Sequence[int], action_shape: Sequence[int]
+    path: str | os.PathLike,
+    obs_shape: Sequence[int],
+    action_shape: Sequence[int],
+    obs_layout: Layout | None = None,
 ) -> TensorDict:
-    """Read and validate a demo dataset: a Minari dataset folder or an ``.npz`` file."""
+    """Read and validate a demo dataset: a Minari dataset folder or an ``.npz`` file.
+
+    ``obs_layout``: how the env flattens its Dict observation (:func:`drlr.envs.observation_layout`;
+    None for a flat one): Dict demos are flattened by it, named flat layouts checked against it.
+    """
     p = Path(path).expanduser()
     if not p.exists():
         raise DrlrError(
             f"{path}: no such demo dataset; record one with `drlr demos record` or fix demos.path"
         )
-    demos = read_npz(p) if p.suffix == ".npz" else read_minari(p)
+    demos = read_npz(p, obs_layout) if p.suffix == ".npz" else read_minari(p, obs_layout)
     return validate_demos(demos, obs_shape, action_shape, str(path))
 
 

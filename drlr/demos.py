@@ -1,6 +1,7 @@
 """Record scripted-expert demonstrations through a TorchRL collector into a Minari dataset.
 
-``record_demos`` runs the task's scripted expert (:data:`drlr.envs.PROJECT_EXPERTS`) in a
+``record_demos`` runs the task's scripted expert (:data:`drlr.envs.PROJECT_EXPERTS`), or a user's
+policy function named ``expert=module:callable`` (:mod:`drlr.envs.callable_expert`), in a
 ``Collector``, cuts the collected frames into complete episodes (per sub-env, at ``done``) and
 writes the first ``n`` of them with :func:`drlr.data.write_minari`.
 """
@@ -19,23 +20,38 @@ from torchrl.envs import EnvBase
 
 from drlr import DrlrError
 from drlr.data import EPISODE_KEYS, write_minari
-from drlr.envs import PROJECT_EXPERTS, EnvFactory, make_env, resolve
+from drlr.envs import PROJECT_EXPERTS, EnvFactory, make_env, observation_layout, resolve
+from drlr.envs.callable_expert import CallableExpert
+
+
+def _build_expert(
+    env_cfg: Mapping[str, Any], env: EnvBase, expert: str | None, **expert_kwargs: Any
+) -> TensorDictModuleBase:
+    if expert is not None:
+        kwargs = {k: v for k, v in expert_kwargs.items() if k in ("noise", "seed")}
+        return CallableExpert(expert, env, **kwargs)
+    return resolve(PROJECT_EXPERTS[env_cfg["name"]])(env, **expert_kwargs)
 
 
 def make_expert(
-    env_cfg: Mapping[str, Any], env: EnvBase | None = None, **expert_kwargs: Any
+    env_cfg: Mapping[str, Any],
+    env: EnvBase | None = None,
+    expert: str | None = None,
+    **expert_kwargs: Any,
 ) -> TensorDictModuleBase:
-    """The task's scripted expert, built against ``env`` (or a temporary instance of it)."""
+    """The task's scripted expert, or ``expert`` (``module:callable``, a policy function),
+    built against ``env`` (or a temporary instance of it)."""
     name = env_cfg["name"]
-    if name not in PROJECT_EXPERTS:
+    if expert is None and name not in PROJECT_EXPERTS:
         raise DrlrError(
-            f"no scripted expert for env={name}: experts exist for {', '.join(sorted(PROJECT_EXPERTS))}"
+            f"no scripted expert for env={name}: pass your own as expert=module:callable "
+            f"(docs/envs/gym.md); drlr's experts exist for {', '.join(sorted(PROJECT_EXPERTS))}"
         )
     if env is not None:
-        return resolve(PROJECT_EXPERTS[name])(env, **expert_kwargs)
+        return _build_expert(env_cfg, env, expert, **expert_kwargs)
     env = make_env(env_cfg)
     try:
-        return resolve(PROJECT_EXPERTS[name])(env, **expert_kwargs)
+        return _build_expert(env_cfg, env, expert, **expert_kwargs)
     finally:
         env.close()
 
@@ -94,26 +110,34 @@ def record_demos(
     out: str | Path,
     seed: int = 0,
     max_frames: int = 200_000,
+    expert: str | None = None,
     **expert_kwargs: Any,
 ) -> tuple[Path, list[TensorDictBase]]:
-    """Record ``n`` expert episodes of ``env_cfg`` into a Minari dataset at ``out``."""
+    """Record ``n`` expert episodes of ``env_cfg`` into a Minari dataset at ``out``.
+
+    ``expert``: a user's policy function ``module:callable`` instead of the task's scripted expert.
+    The dataset's metadata names the observation layout (``obs_keys``) of a Dict-observation env.
+    """
     out = Path(out)
     if out.exists() and (not out.is_dir() or any(out.iterdir())):
         raise DrlrError(f"{out} already exists; choose another out=<path> or remove it")
     env = make_env(env_cfg)
     try:
-        expert = make_expert(env_cfg, env, seed=seed, **expert_kwargs)
+        policy = make_expert(env_cfg, env, expert, seed=seed, **expert_kwargs)
         low, high = env.action_spec_unbatched.space.low, env.action_spec_unbatched.space.high
     finally:
         env.close()
-    episodes = collect_episodes(env_cfg, expert, n, seed, max_frames)
+    episodes = collect_episodes(env_cfg, policy, n, seed, max_frames)
     quality = expert_kwargs.get("quality", "expert")
     metadata = {
         "env": dict(env_cfg),
-        "expert": PROJECT_EXPERTS[env_cfg["name"]],
+        "expert": expert or PROJECT_EXPERTS[env_cfg["name"]],
         "expert_kwargs": expert_kwargs,
         "seed": seed,
     }
+    layout = observation_layout(env_cfg)
+    if layout is not None:
+        metadata["obs_keys"] = [name for name, _ in layout]
     episodes = [ep.select(*EPISODE_KEYS) for ep in episodes]
     path = write_minari(out, episodes, f"drlr/{env_cfg['name']}/{quality}-v0", low, high, metadata)
     return path, episodes

@@ -10,7 +10,16 @@ from drlr.envs.factory import (
     EnvFactory,
     make_base_env,
     make_env,
+    observation_layout,
     resolve,
 )
 
-__all__ = ["PROJECT_ENVS", "PROJECT_EXPERTS", "resolve", "EnvFactory", "make_base_env", "make_env"]
+__all__ = [
+    "PROJECT_ENVS",
+    "PROJECT_EXPERTS",
+    "resolve",
+    "EnvFactory",
+    "make_base_env",
+    "make_env",
+    "observation_layout",
+]

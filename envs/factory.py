@@ -1,8 +1,12 @@
 """Build training and evaluation environments from an ``env`` config.
 
-Two sources of environments:
+Three sources of environments:
 
-- any gymnasium id with Box observation and action spaces, through TorchRL's ``GymEnv``;
+- ``env=gym`` (a config with an ``id`` key): any gymnasium task, with its imports, ``gymnasium.make``
+  kwargs, Dict-observation flattening and success from ``info`` (:mod:`drlr.envs.gym_task`);
+- a gymnasium id as ``name`` (``env=pendulum``, ``env=mountain_car``, ``env.name=Hopper-v5`` on
+  them): the same builder with the id's defaults; such a config may hold only the keys of
+  :data:`_FACTORY_KEYS` (a project task's config with another ``name`` is refused);
 - the project's own tasks by name (``bucket_loading``, ``open_drawer``), registered in
   :data:`PROJECT_ENVS` as ``"module:callable"`` strings so that nothing is imported before it is used.
 
@@ -22,15 +26,14 @@ from torchrl.envs import (
     Compose,
     DoubleToFloat,
     EnvBase,
-    GymEnv,
     InitTracker,
     RewardSum,
-    SerialEnv,
     StepCounter,
     TransformedEnv,
 )
 
 from drlr import DrlrError
+from drlr.envs.gym_task import check_keys, gym_layout, make_gym_env
 
 PROJECT_ENVS: dict[str, str] = {
     "bucket_loading": "drlr.envs.bucket_loading:make_bucket_loading_env",
@@ -62,33 +65,26 @@ def resolve(target: str) -> Callable[..., Any]:
     return getattr(importlib.import_module(module_name), attr)
 
 
-def _gym_env(name: str, num_envs: int, device: str, render: bool = False) -> EnvBase:
-    import gymnasium as gym
-
-    if name not in gym.registry:
-        import gymnasium_robotics
-
-        gym.register_envs(gymnasium_robotics)  # spawned collector workers need the registration too
-    if name not in gym.registry:
+def _gym_config(env_cfg: Mapping[str, Any]) -> dict[str, Any]:
+    """The ``env=gym`` config of ``env_cfg``: itself (checked), or a gymnasium id given as name."""
+    if "id" in env_cfg:
+        check_keys(env_cfg)
+        return dict(env_cfg)
+    stray = [k for k in env_cfg if k not in _FACTORY_KEYS]
+    if stray:
         raise DrlrError(
-            f"unknown environment {name!r}: use a gymnasium id (e.g. Pendulum-v1) or one of "
-            f"{sorted(PROJECT_ENVS)}"
+            f"env.name={env_cfg['name']} is a gymnasium id, but the env config holds a project "
+            f"task's keys ({', '.join(stray)}) that it would ignore: use env=gym "
+            f"env.id={env_cfg['name']}"
         )
-    if num_envs > 1:
-        return SerialEnv(num_envs, _GymFactory(name, device))
-    if render:
-        return GymEnv(name, device=device, render_mode="rgb_array")
-    return GymEnv(name, device=device)
+    return {"id": env_cfg["name"], "max_episode_steps": env_cfg.get("max_episode_steps")}
 
 
-class _GymFactory:
-    """Picklable zero-argument factory (collector workers are spawned, closures do not pickle)."""
-
-    def __init__(self, name: str, device: str) -> None:
-        self.name, self.device = name, device
-
-    def __call__(self) -> EnvBase:
-        return GymEnv(self.name, device=self.device)
+def observation_layout(env_cfg: Mapping[str, Any]) -> list[tuple[str, int]] | None:
+    """How the task's Dict observation is flattened (``[(entry, size), ...]``); None: flat."""
+    if "id" not in env_cfg and env_cfg["name"] in PROJECT_ENVS:
+        return None
+    return gym_layout(_gym_config(env_cfg))
 
 
 def make_base_env(
@@ -99,14 +95,14 @@ def make_base_env(
     render: bool = False,
 ) -> EnvBase:
     """The task without drlr's standard transforms (seeded); ``render`` enables rgb frames."""
-    name = env_cfg["name"]
-    if name in PROJECT_ENVS:
+    name = env_cfg.get("name")
+    if "id" not in env_cfg and name in PROJECT_ENVS:
         task_kwargs = {k: v for k, v in env_cfg.items() if k not in _FACTORY_KEYS}
         env = resolve(PROJECT_ENVS[name])(
             num_envs=num_envs, seed=seed, device=device, **task_kwargs
         )
     else:
-        env = _gym_env(name, num_envs, device, render)
+        env = make_gym_env(_gym_config(env_cfg), num_envs, device, render)
         env.set_seed(seed)
     return env
 
