@@ -37,7 +37,7 @@ def parse_pairs(
     args: Sequence[str],
     allowed: dict[str, Any],
     command: str,
-    passthrough: tuple[str, ...] = ("env.",),
+    passthrough: tuple[str, ...] = ("env.", "+env."),
 ) -> tuple[dict[str, Any], list[str]]:
     """``key=value`` arguments -> (values for ``allowed`` keys, pass-through Hydra overrides)."""
     values, env_overrides = dict(allowed), []
@@ -185,6 +185,7 @@ def cmd_demos(args: Sequence[str]) -> int:
         "quality": None,
         "seed": 0,
         "max_frames": 200_000,
+        "expert": None,  # module:callable, a policy function (docs/envs/gym.md)
     }
     opts, env_overrides = parse_pairs(args[1:], allowed, "demos record")
     env_cfg = _env_config(opts["env"], env_overrides, "demos record")
@@ -196,7 +197,13 @@ def cmd_demos(args: Sequence[str]) -> int:
         or f"demos/{env_cfg['name']}-{opts['quality'] or 'expert'}-n{opts['n']}-s{opts['seed']}"
     )
     path, episodes = record_demos(
-        env_cfg, int(opts["n"]), out, int(opts["seed"]), int(opts["max_frames"]), **expert_kwargs
+        env_cfg,
+        int(opts["n"]),
+        out,
+        int(opts["seed"]),
+        int(opts["max_frames"]),
+        expert=opts["expert"],
+        **expert_kwargs,
     )
     returns = [float(ep["next", "reward"].sum()) for ep in episodes]
     steps = sum(ep.shape[0] for ep in episodes)
@@ -212,12 +219,13 @@ def cmd_expert(args: Sequence[str]) -> int:
     from drlr.evaluation import evaluate, format_metrics
 
     allowed = {"env": None, "episodes": 50, "noise": 0.0, "quality": None, "seed": 0, "video": None}
+    allowed["expert"] = None  # module:callable, a policy function (docs/envs/gym.md)
     opts, env_overrides = parse_pairs(args, allowed, "expert")
     env_cfg = _env_config(opts["env"], env_overrides, "expert")
     kwargs = {"noise": float(opts["noise"]), "seed": int(opts["seed"])}
     if opts["quality"] is not None:
         kwargs["quality"] = opts["quality"]
-    expert = make_expert(env_cfg, **kwargs)
+    expert = make_expert(env_cfg, expert=opts["expert"], **kwargs)
     env = make_env(env_cfg, seed=int(opts["seed"]), render=opts["video"] is not None)
     try:
         metrics, _ = evaluate(

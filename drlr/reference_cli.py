@@ -10,7 +10,7 @@ import torch
 from drlr import DrlrError
 from drlr.config import compose
 from drlr.data import fingerprint, load_demos
-from drlr.envs import make_env
+from drlr.envs import make_env, observation_layout
 from drlr.reference import save_reference, task_ref_config, train_reference
 from drlr.trainer import plain
 
@@ -25,7 +25,8 @@ def train_reference_command(opts: dict[str, Any], overrides: list[str]) -> tuple
     env = make_env(env_cfg)
     obs_dim, action_spec = env.observation_spec["observation"].shape[-1], env.action_spec_unbatched
     env.close()
-    demos = load_demos(opts["demos"], (obs_dim,), tuple(action_spec.shape))
+    layout = observation_layout(env_cfg)  # Dict demos are flattened as the env's observation
+    demos = load_demos(opts["demos"], (obs_dim,), tuple(action_spec.shape), layout)
     module = train_reference(ref_cfg, demos, obs_dim, action_spec, seed=int(opts["seed"]))
     out = Path(opts["out"] or f"reference-{env_cfg['name']}-{ref_cfg['kind']}.pt")
     save_reference(out, module, ref_cfg, fingerprint(demos), obs_dim, action_spec)

@@ -35,7 +35,7 @@ from drlr.data import (
     make_online_replay,
     save_replay,
 )
-from drlr.envs import EnvFactory, make_env
+from drlr.envs import EnvFactory, make_env, observation_layout
 from drlr.evaluation import evaluate_policies, evaluation_gaps
 from drlr.hooks import (
     CollectionLogHook,
@@ -106,7 +106,8 @@ def load_run_demos(cfg: DictConfig, obs_dim: int, action_shape: tuple[int, ...])
     """The run's demo transitions, or None when the algorithm needs none."""
     if not needs_demos(cfg):
         return None
-    return load_demos(resolve_demo_path(cfg), (obs_dim,), action_shape)
+    layout = observation_layout(plain(cfg.env))  # how Dict demos are flattened, as the env
+    return load_demos(resolve_demo_path(cfg), (obs_dim,), action_shape, layout)
 
 
 def run_reference(cfg: DictConfig, run_dir: Path, demos, obs_dim: int, action_spec):
