@@ -1,0 +1,196 @@
+"""The runs a report reads: sweep dirs, run dirs, or folders of exported runs.
+
+A run is a folder with the ``config.yaml`` that ``drlr train`` writes and the scalar CSVs of its
+CSV logger (``metrics/scalars/<name>.csv``, rows ``frames,value``). Each run gets three labels:
+
+- ``task``: ``env.name``, plus the reward kind where the env has one (``open_drawer (dense)``);
+- ``method``: ``algo.name``, plus the swept keys of its sweep cell other than env, algo and seed
+  (``drlr ref=td3bc``), so the variants of a study stay apart;
+- ``seed``.
+
+:func:`export_run` copies a run's small files (config, labels, the scalar CSVs) into a results
+folder; :func:`load_runs` reads such a folder exactly as it reads the original runs.
+Cells of a sweep's ``sweep.yaml`` without a complete run are returned as :class:`Pending`.
+"""
+
+from __future__ import annotations
+
+import csv
+import os
+import shutil
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from drlr import DrlrError
+from drlr.sweep import SWEEP_FILE, cell_state, checkpoint_frames
+
+LABELS_FILE = "labels.yaml"
+SKIP_LABEL_KEYS = ("env", "algo", "seed")
+
+
+@dataclass
+class Run:
+    path: Path
+    task: str
+    method: str
+    seed: int
+    total_frames: int
+    config: dict[str, Any]
+    scalars: dict[str, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)
+    complete: bool = True
+
+    def series(self, name: str) -> tuple[np.ndarray, np.ndarray]:
+        """(frames, values) of a scalar, empty arrays when the run never logged it."""
+        return self.scalars.get(name, (np.zeros(0), np.zeros(0)))
+
+    def last(self, name: str) -> float | None:
+        steps, values = self.series(name)
+        return float(values[np.argmax(steps)]) if steps.size else None
+
+    def frames_done(self) -> int:
+        return int(max((s.max() for s, _ in self.scalars.values() if s.size), default=0))
+
+
+@dataclass
+class Pending:
+    """A grid cell without a complete run: its labels, frames still to train, and where from."""
+
+    task: str
+    method: str
+    seed: int
+    frames_left: int
+    source: str
+
+
+def task_label(env: dict[str, Any]) -> str:
+    reward = env.get("reward")
+    return f"{env.get('name')} ({reward})" if isinstance(reward, str) else str(env.get("name"))
+
+
+def method_label(algo_name: str, cell_overrides: Sequence[str] = ()) -> str:
+    extra = [o for o in cell_overrides if o.split("=", 1)[0].split(".")[0] not in SKIP_LABEL_KEYS]
+    return " ".join([algo_name, *extra])
+
+
+def read_scalars(run_dir: Path) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    root = run_dir / "metrics" / "scalars"
+    out = {}
+    for path in sorted(root.rglob("*.csv")) if root.is_dir() else ():
+        rows = []
+        with open(path, newline="") as f:
+            for row in csv.reader(f):
+                if len(row) >= 2:
+                    try:
+                        rows.append((float(row[0]), float(row[1])))
+                    except ValueError:
+                        continue
+        if rows:
+            by_step = dict(rows)  # a resumed run may log a step twice: keep the last value
+            steps = np.array(sorted(by_step))
+            out[str(path.relative_to(root).with_suffix(""))] = (
+                steps,
+                np.array([by_step[s] for s in steps]),
+            )
+    return out
+
+
+def read_run(run_dir: Path, cell_overrides: Sequence[str] | None = None) -> Run:
+    try:
+        config = yaml.safe_load((run_dir / "config.yaml").read_text()) or {}
+    except (OSError, yaml.YAMLError) as exc:
+        raise DrlrError(f"{run_dir}/config.yaml: cannot be read ({exc})") from exc
+    labels_path = run_dir / LABELS_FILE
+    labels = yaml.safe_load(labels_path.read_text()) if labels_path.is_file() else {}
+    total = int(config.get("total_frames") or 0)
+    complete = labels.get("complete")
+    if complete is None:
+        frames = checkpoint_frames(run_dir)
+        complete = frames is not None and frames >= total
+    return Run(
+        path=run_dir,
+        task=labels.get("task") or task_label(config.get("env") or {}),
+        method=labels.get("method")
+        or method_label(str((config.get("algo") or {}).get("name")), cell_overrides or ()),
+        seed=int(labels.get("seed", config.get("seed", 0))),
+        total_frames=total,
+        config=config,
+        scalars=read_scalars(run_dir),
+        complete=bool(complete),
+    )
+
+
+def _sweep_runs(sweep_dir: Path) -> tuple[list[Run], list[Pending]]:
+    record = yaml.safe_load((sweep_dir / SWEEP_FILE).read_text()) or {}
+    runs, pending = [], []
+    for cell in record.get("cells", []):
+        run_dir = sweep_dir / cell["name"]
+        if cell_state(run_dir) == "complete":
+            runs.append(read_run(run_dir, cell["overrides"]))
+            continue
+        pending.append(_pending_cell(record.get("common", []), cell, run_dir))
+        if (run_dir / "config.yaml").is_file():
+            partial = read_run(run_dir, cell["overrides"])
+            partial.complete = False
+            runs.append(partial)
+    return runs, pending
+
+
+def _pending_cell(common: list[str], cell: dict[str, Any], run_dir: Path) -> Pending:
+    from drlr.config import compose
+
+    cfg = compose([*common, *cell["overrides"]])
+    done = checkpoint_frames(run_dir) or 0
+    return Pending(
+        task=task_label(dict(cfg.env)),
+        method=method_label(str(cfg.algo.name), cell["overrides"]),
+        seed=int(cfg.seed),
+        frames_left=int(cfg.total_frames) - done,
+        source=str(run_dir),
+    )
+
+
+def load_runs(paths: Iterable[str | os.PathLike]) -> tuple[list[Run], list[Pending]]:
+    """Every run under ``paths`` (sweep dirs, run dirs, folders holding either), and the pending
+    cells of the sweeps among them."""
+    runs: list[Run] = []
+    pending: list[Pending] = []
+    for raw in paths:
+        path = Path(raw)
+        if not path.is_dir():
+            raise DrlrError(
+                f"{path}: not a directory; pass sweep dirs, run dirs or results folders"
+            )
+        if (path / SWEEP_FILE).is_file():
+            r, p = _sweep_runs(path)
+            runs, pending = runs + r, pending + p
+        elif (path / "config.yaml").is_file():
+            runs.append(read_run(path))
+        else:
+            found = sorted(
+                {q.parent for q in path.rglob("config.yaml")}
+                | {q.parent for q in path.rglob(SWEEP_FILE)}
+            )
+            sweeps = [q for q in found if (q / SWEEP_FILE).is_file()]
+            inside = [q for q in found if not any(s in q.parents for s in sweeps)]
+            if not inside:
+                raise DrlrError(f"{path}: holds no run (no config.yaml or {SWEEP_FILE} below it)")
+            r, p = load_runs(inside)
+            runs, pending = runs + r, pending + p
+    return runs, pending
+
+
+def export_run(run: Run, out: Path) -> Path:
+    """Copy a run's small files (config, labels, scalar CSVs; no checkpoints or replay) to ``out``."""
+    out.mkdir(parents=True, exist_ok=True)
+    shutil.copy2(run.path / "config.yaml", out / "config.yaml")
+    labels = {"task": run.task, "method": run.method, "seed": run.seed, "complete": run.complete}
+    (out / LABELS_FILE).write_text(yaml.safe_dump(labels, sort_keys=False))
+    src = run.path / "metrics" / "scalars"
+    if src.is_dir():
+        shutil.copytree(src, out / "metrics" / "scalars", dirs_exist_ok=True)
+    return out

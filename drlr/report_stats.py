@@ -1,0 +1,101 @@
+"""Statistics over seeds, as Agarwal et al. (2021, "Deep RL at the edge of the statistical
+precipice") recommend, computed with their library ``rliable``:
+
+- the mean and the interquartile mean (IQM: the mean of the middle 50 % of runs, ``scipy``'s
+  25 % trimmed mean) of a score over runs;
+- 95 % confidence intervals from the stratified percentile bootstrap (runs resampled with
+  replacement within each task);
+- the probability of improvement P(X > Y): the chance that a run of method X scores higher than a
+  run of method Y (ties count a half), with its bootstrap CI.
+
+Scores are arrays ``[runs, tasks]``; the report uses one task at a time, so the bootstrap
+resamples seeds. With 3 seeds the intervals are wide: that is the honest width.
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass
+
+import numpy as np
+
+REPS = 2000  # bootstrap resamples (rliable's default is 50,000; 2,000 keep a report to seconds)
+
+
+@dataclass
+class Estimate:
+    mean: float
+    iqm: float
+    mean_ci: tuple[float, float]
+    iqm_ci: tuple[float, float]
+    n: int
+
+
+def _rliable():
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        from rliable import library, metrics
+    return library, metrics
+
+
+def estimate(scores: np.ndarray, reps: int = REPS, seed: int = 0) -> Estimate:
+    """Mean and IQM of ``scores`` (one value per run) with stratified-bootstrap 95 % CIs."""
+    library, metrics = _rliable()
+    x = np.asarray(scores, dtype=float).reshape(-1, 1)
+    if x.shape[0] == 0:
+        nan = float("nan")
+        return Estimate(nan, nan, (nan, nan), (nan, nan), 0)
+
+    def both(s: np.ndarray) -> np.ndarray:
+        return np.array([metrics.aggregate_mean(s), metrics.aggregate_iqm(s)])
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        point, ci = library.get_interval_estimates(
+            {"x": x}, both, reps=reps, random_state=np.random.RandomState(seed)
+        )
+    (mean, iqm), interval = point["x"], ci["x"]
+    return Estimate(
+        float(mean),
+        float(iqm),
+        (float(interval[0, 0]), float(interval[1, 0])),
+        (float(interval[0, 1]), float(interval[1, 1])),
+        x.shape[0],
+    )
+
+
+def probability_of_improvement(
+    x: np.ndarray, y: np.ndarray, reps: int = REPS, seed: int = 0
+) -> tuple[float, tuple[float, float]]:
+    """P(X > Y) over runs of X and Y (one task), with its stratified-bootstrap 95 % CI."""
+    library, metrics = _rliable()
+    a = np.asarray(x, dtype=float).reshape(-1, 1)
+    b = np.asarray(y, dtype=float).reshape(-1, 1)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        point, ci = library.get_interval_estimates(
+            {"p": [a, b]},
+            metrics.probability_of_improvement,
+            reps=reps,
+            random_state=np.random.RandomState(seed),
+        )
+    interval = np.asarray(ci["p"]).reshape(-1)
+    return float(np.asarray(point["p"]).reshape(-1)[0]), (float(interval[0]), float(interval[-1]))
+
+
+def first_reaching(steps: np.ndarray, values: np.ndarray, threshold: float) -> float | None:
+    """The first frames at which ``values >= threshold`` (None: never; a censored observation)."""
+    hits = np.flatnonzero(np.asarray(values) >= threshold)
+    return float(np.asarray(steps)[hits[0]]) if hits.size else None
+
+
+def bootstrap_band(
+    curves: np.ndarray, reps: int = REPS, seed: int = 0
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Mean over runs at each point of ``curves [runs, points]`` and its 95 % percentile-bootstrap
+    band (runs resampled with replacement)."""
+    rng = np.random.RandomState(seed)
+    curves = np.asarray(curves, dtype=float)
+    idx = rng.randint(0, curves.shape[0], size=(reps, curves.shape[0]))
+    means = curves[idx].mean(axis=1)
+    return curves.mean(0), np.percentile(means, 2.5, axis=0), np.percentile(means, 97.5, axis=0)

@@ -1,0 +1,159 @@
+"""`drlr report`: statistics checked by hand on fixture runs, figures, pending cells, export."""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+import matplotlib.pyplot as plt
+import numpy as np
+import pytest
+import yaml
+
+from drlr.cli import main
+from drlr.report_data import load_runs
+from drlr.report_stats import estimate, first_reaching, probability_of_improvement
+
+STEPS = [1000, 2000, 3000, 4000]
+
+
+def make_run(
+    root: Path,
+    name: str,
+    algo: str,
+    seed: int,
+    rl_return: float,
+    rl_success: list[float],
+    hybrid_return: float = 50.0,
+    fps: float = 20.0,
+    complete: bool = True,
+) -> Path:
+    run = root / name
+    config = {
+        "seed": seed,
+        "total_frames": STEPS[-1],
+        "env": {"name": "bucket_loading", "reward": "sparse"},
+        "algo": {"name": algo},
+        "eval": {"interval": 1000, "episodes": 5},
+    }
+    scalars = {
+        "eval/rl/return": [rl_return - 3, rl_return - 2, rl_return - 1, rl_return],
+        "eval/rl/success": rl_success,
+        "eval/hybrid/return": [hybrid_return] * 4,
+        "eval/hybrid/success": [1.0] * 4,
+        "acting/ref_selected": [0.9, 0.7, 0.5, 0.3],
+        "bootstrap_ref_selected": [1.0, 0.8, 0.6, 0.4],
+        "bootstrap_q_ref": [1.0, 2.0, 3.0, 4.0],
+        "bootstrap_q_rl": [0.5, 1.5, 2.5, 4.5],
+        "eval/rl/q_return_bias": [3.0, 2.0, 1.0, 0.5],
+        "demo_mahalanobis": [5.0, 4.0, 3.0, 2.0],
+        "train/fps": [fps] * 4,
+    }
+    for key, values in scalars.items():
+        path = run / "metrics" / "scalars" / f"{key}.csv"
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with open(path, "w", newline="") as f:
+            csv.writer(f).writerows(zip(STEPS, values, strict=True))
+    (run / "config.yaml").write_text(yaml.safe_dump(config))
+    if complete:
+        ckpt = run / "checkpoints" / f"ckpt-{STEPS[-1]}"
+        ckpt.mkdir(parents=True)
+        (ckpt / "state.pt").write_bytes(b"")
+        (run / "checkpoints" / "latest").write_text(ckpt.name)
+    return run
+
+
+@pytest.fixture
+def study(tmp_path: Path) -> Path:
+    """drlr: final RL returns 0, 0, 1, 1 (seed 10 reaches success 0.8 at 3,000 frames);
+    ibrl: 0, 1, 2, 3, 100 (never succeeds); one drlr cell of the sweep not run yet."""
+    sweep = tmp_path / "sweep"
+    cells = []
+    for seed, ret in zip((10, 11, 12, 13), (0.0, 0.0, 1.0, 1.0), strict=True):
+        success = [0.0, 0.6, 0.8, 1.0] if seed == 10 else [0.0, 0.0, 0.2, 0.4]
+        make_run(sweep, f"drlr-{seed}", "drlr", seed, ret, success, fps=20.0)
+        cells.append({"name": f"drlr-{seed}", "overrides": ["algo=drlr", f"seed={seed}"]})
+    for seed, ret in zip((10, 11, 12, 13, 14), (0.0, 1.0, 2.0, 3.0, 100.0), strict=True):
+        make_run(sweep, f"ibrl-{seed}", "ibrl", seed, ret, [0.0] * 4, hybrid_return=40.0, fps=5.0)
+        cells.append({"name": f"ibrl-{seed}", "overrides": ["algo=ibrl", f"seed={seed}"]})
+    cells.append({"name": "drlr-14", "overrides": ["algo=drlr", "seed=14"]})
+    record = {"common": ["env=bucket_loading", "total_frames=4000"], "cells": cells}
+    (sweep / "sweep.yaml").write_text(yaml.safe_dump(record))
+    return sweep
+
+
+def test_mean_iqm_and_ci_by_hand():
+    four = estimate(np.array([0.0, 0.0, 1.0, 1.0]))
+    assert four.mean == 0.5 and four.iqm == 0.5  # IQM: the middle two of four runs
+    # P(mean of a resample = 0) = P(= 1) = 1/16 > 2.5 %: the 95 % interval is the full range
+    assert four.mean_ci == (0.0, 1.0)
+    five = estimate(np.array([0.0, 1.0, 2.0, 3.0, 100.0]))
+    assert five.mean == pytest.approx(21.2) and five.iqm == pytest.approx(2.0)  # trims 0 and 100
+    assert 0.0 <= five.mean_ci[0] < 21.2 < five.mean_ci[1] <= 100.0
+    same = estimate(np.array([7.0, 7.0, 7.0]))
+    assert same.mean_ci == (7.0, 7.0) and same.iqm_ci == (7.0, 7.0)
+    # 20 pairs: the two zeros tie one zero (0.5 each), the two ones beat a zero and tie a one
+    p, (lo, hi) = probability_of_improvement(
+        np.array([0, 0, 1, 1.0]), np.array([0, 1, 2, 3, 100.0])
+    )
+    assert p == pytest.approx(0.2) and 0.0 <= lo <= 0.2 <= hi <= 1.0
+    assert first_reaching(np.array(STEPS), np.array([0.0, 0.6, 0.8, 1.0]), 0.8) == 3000
+    assert first_reaching(np.array(STEPS), np.zeros(4), 0.8) is None
+
+
+def test_report_tables_figures_and_pending_cells(study: Path, tmp_path: Path):
+    out = tmp_path / "report"
+    assert main(["report", str(study), f"out={out}", "export=true"]) == 0
+    text = (out / "report.md").read_text()
+    rows = {
+        line.split("|")[2].strip(): line
+        for line in text.splitlines()
+        if "| bucket_loading (sparse) |" in line
+    }
+    drlr_row = next(line for line in text.splitlines() if "| drlr (Ours_SAC (DRLR)) | 4 |" in line)
+    assert "| 0.5 [0, 1] | 0.5 [0, 1] | 50 [50, 50] |" in drlr_row and drlr_row.endswith("| 81.8 |")
+    ibrl_row = next(line for line in text.splitlines() if "| ibrl (IBRL_TD3) | 5 |" in line)
+    assert "| 21.2 [" in ibrl_row and "| 2 [" in ibrl_row and ibrl_row.endswith("| 71.7 |")
+    assert rows  # the task label includes the reward kind
+    assert "| bucket_loading (sparse) | drlr | 1 of 4 | 10: 3,000; 11: > 4,000;" in text
+    assert "| bucket_loading (sparse) | drlr vs ibrl | rl | 0.20 [" in text
+    # the pending cell: 4,000 frames at the drlr runs' 20 frames/s = 200 s = 0.06 core-hours
+    assert "| bucket_loading (sparse) | drlr | 14 | 4,000 | 0.06 (20.0 frames/s) |" in text
+    for name in (
+        "curves-bucket_loading_sparse.png",
+        "sample_efficiency.png",
+        "diagnostics-bucket_loading_sparse.png",
+    ):
+        image = plt.imread(out / name)
+        assert image.shape[:2] == (800, 1200), name
+        ink = (image[..., :3] < 0.9).any(axis=-1).mean()
+        assert 0.01 < ink < 0.9, f"{name}: {ink:.3f} of the pixels drawn"
+    summary = list(csv.DictReader(open(out / "summary.csv")))
+    assert len(summary) == 9 and {r["method"] for r in summary} == {"drlr", "ibrl"}
+    # the exported small files give the same report
+    runs, _ = load_runs([out / "runs"])
+    assert len(runs) == 9 and all(r.complete for r in runs)
+    assert not list((out / "runs").rglob("state.pt"))
+    again = tmp_path / "again"
+    assert main(["report", str(out / "runs"), f"out={again}"]) == 0
+    assert drlr_row in (again / "report.md").read_text()
+
+
+@pytest.mark.parametrize(
+    "args, needle",
+    [
+        ([], "name at least one"),
+        (["{tmp}", "colour=red"], "unknown key 'colour'"),
+        (["{tmp}/nope"], "not a directory"),
+        (["{tmp}"], "holds no run"),
+        (["{tmp}", "threshold=high"], None),
+    ],
+)
+def test_bad_report_input_is_one_line(tmp_path, capsys, args, needle):
+    args = [a.format(tmp=tmp_path) for a in args]
+    if needle is None:
+        make_run(tmp_path, "r", "drlr", 0, 1.0, [0.0] * 4)
+        needle = "threshold='high'"
+    assert main(["report", *args]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and needle in err[0], err
