@@ -9,6 +9,7 @@
     drlr demos record env=<task> n=10 [out=<dir> noise=0.1 quality=expert seed=0 env.<key>=...]
     drlr expert env=<task> [episodes=50 noise=0 seed=0 video=<file.mp4> env.<key>=...]
     drlr ref train env=<task> demos=<dataset> [ref=bc|td3bc out=<file> seed=0]
+    drlr report <sweep or run dirs>... [out=<dir> threshold=0.8 export=false]
     drlr bench [env=HalfCheetah-v5,open_drawer algos=sac,drlr frames=600 rounds=3 cores=0,1]
     drlr export checkpoint=<run dir> format=onnx|torchscript out=<file> [policy=rl|hybrid]
 
@@ -257,6 +258,14 @@ def cmd_ref(args: Sequence[str]) -> int:
     return 0
 
 
+def cmd_report(args: Sequence[str]) -> int:
+    from drlr.report import report_command
+
+    path = report_command(args)
+    print(f"drlr: report written to {path} (figures and summary.csv beside it)")
+    return 0
+
+
 def cmd_bench(args: Sequence[str]) -> int:
     from drlr.bench import DEFAULTS, bench
 
@@ -296,6 +305,10 @@ COMMANDS: dict[str, tuple[Callable[[Sequence[str]], int], str]] = {
     "ref": (
         cmd_ref,
         "train a reference policy: drlr ref train env=<task> demos=<dataset> [ref=bc|td3bc]",
+    ),
+    "report": (
+        cmd_report,
+        "aggregate runs over seeds (IQM, bootstrap CIs, figures): drlr report <sweep or run dirs>... [out=<dir> threshold=0.8 export=true]",
     ),
     "bench": (
         cmd_bench,

@@ -115,7 +115,7 @@ def sample_efficiency(
     fig, axes = plt.subplots(1, max(1, len(tasks)), figsize=FIGSIZE, dpi=DPI, squeeze=False)
     for ax, task in zip(axes[0], tasks, strict=False):
         groups = _by_method([r for r in runs if r.task == task])
-        for row, (method, group) in enumerate(sorted(groups.items())):
+        for row, (_method, group) in enumerate(sorted(groups.items())):
             for k, run in enumerate(sorted(group, key=lambda r: r.seed)):
                 hit = first_reaching(*run.series(metric), threshold)
                 y = row + (k - (len(group) - 1) / 2) * 0.12
