@@ -1,7 +1,8 @@
 """``drlr export``: a trained policy as one standalone ONNX or TorchScript file (docs/deploy.md).
 
-The file maps the raw observation ``[batch, obs_dim]`` (the env's own dtype) to the action: the
-RL policy's deterministic action (``policy=rl``) or the action selector's (``policy=hybrid``), with
+The file maps the raw observation (``observation`` ``[batch, obs_dim]`` in the env's own dtype,
+or one input per entry of a Dict observation: :mod:`drlr.export_inputs`) to the action: the RL
+policy's deterministic action (``policy=rl``) or the action selector's (``policy=hybrid``), with
 the observation preprocessing inside (:mod:`drlr.export_nets`). Loading it needs onnxruntime (or
 torch for TorchScript) and nothing of drlr, TorchRL or the training code.
 
@@ -33,7 +34,8 @@ from torch import nn
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from drlr import DrlrError
-from drlr.envs.factory import make_base_env
+from drlr.envs import make_base_env, observation_layout
+from drlr.export_inputs import FlattenInputs, Input, feed, observation_inputs, split_observation
 from drlr.export_nets import RLPolicyNet, deterministic_net, hybrid_net
 from drlr.inference import load_agent
 from drlr.trainer import plain
@@ -45,7 +47,7 @@ CHECK_ROLLOUT_STEPS = 64  # random-action env steps whose observations the check
 CHECK_DEMO_STATES = 64  # demo states added to them (hybrid: where the reference matters)
 INSTALL_HINT = "install the export extra: pip install 'drlr[export]'"
 
-Runner = Callable[[np.ndarray], np.ndarray]
+Runner = Callable[[list[np.ndarray]], np.ndarray]
 
 
 def export_policy(
@@ -57,8 +59,9 @@ def export_policy(
 ) -> dict[str, Any]:
     """Write the exported file to ``out`` and return what was checked and measured.
 
-    Returns ``{"path", "format", "policy", "frames", "obs_dim", "act_dim", "dtype", "n_check",
-    "max_diff", "ref_chosen" (hybrid), "demo_value" (DRLR rules), "p50_us", "p99_us", "bytes"}``.
+    Returns ``{"path", "format", "policy", "frames", "inputs" (descriptions), "act_dim",
+    "n_check", "max_diff", "ref_chosen" (hybrid), "demo_value" (DRLR rules), "p50_us",
+    "p99_us", "bytes"}``.
     """
     if fmt not in FORMATS:
         raise DrlrError(f"unknown format={fmt!r}: choose one of {', '.join(FORMATS)}")
@@ -75,22 +78,24 @@ def export_policy(
             f"policy={policy} is not available for algo={cfg.algo.name} (no reference policy): "
             f"choose {', '.join(policies)}"
         )
-    obs = check_observations(cfg, policies.get("hybrid"))
+    obs, inputs = check_observations(cfg, policies.get("hybrid"))
     if policy == "hybrid":
         net: nn.Module = hybrid_net(policies["hybrid"], algorithm.eval_policy)
     else:
         net = RLPolicyNet(deterministic_net(algorithm.eval_policy))
     expected = torch_actions(policies[policy], obs, per_state=policy == "hybrid")
-    path, run, info = _write_checked(net, fmt, Path(out), obs, expected)
-    p50, p99 = latency(run, obs[:1].numpy())
+    exported = FlattenInputs(net) if len(inputs) > 1 else net
+    outputs = ["action", "ref_selected"] if policy == "hybrid" else ["action"]
+    arrays = [x.numpy() for x in split_observation(obs, inputs)]
+    path, run, info = _write_checked(exported, fmt, Path(out), inputs, outputs, arrays, expected)
+    p50, p99 = latency(run, [a[:1] for a in arrays])
     info.update(
         path=path,
         format=fmt,
         policy=policy,
         frames=int(state["frames"]),
-        obs_dim=obs.shape[-1],
+        inputs=[i.describe() for i in inputs],
         act_dim=expected.shape[-1],
-        dtype=str(obs.dtype).removeprefix("torch."),
         p50_us=p50,
         p99_us=p99,
         bytes=path.stat().st_size,
@@ -112,20 +117,23 @@ def _require_onnx() -> None:
 # ------------------------------------------------------------------------ the check's inputs
 
 
-def check_observations(cfg: Any, selector: nn.Module | None) -> torch.Tensor:
-    """Real observations in the env's raw dtype: a random-action rollout and demo states."""
-    env = make_base_env(plain(cfg.env), seed=int(cfg.seed) + 30_000)
+def check_observations(cfg: Any, selector: nn.Module | None) -> tuple[torch.Tensor, list[Input]]:
+    """(real flat observations in the env's raw dtype, the file's inputs): a random-action
+    rollout of the task and the run's demo states."""
+    env_cfg = plain(cfg.env)
+    env = make_base_env(env_cfg, seed=int(cfg.seed) + 30_000)
     try:
         torch.manual_seed(int(cfg.seed) + 30_000)
         rollout = env.rollout(CHECK_ROLLOUT_STEPS, break_when_any_done=False)
+        obs = rollout["observation"].reshape(-1, rollout["observation"].shape[-1])
+        inputs = observation_inputs(env, observation_layout(env_cfg), obs)
     finally:
         env.close()
-    obs = rollout["observation"].reshape(-1, rollout["observation"].shape[-1])
     demo = getattr(selector, "demo_states", None)
     if demo is not None and demo.numel():
         idx = torch.linspace(0, demo.shape[0] - 1, min(CHECK_DEMO_STATES, demo.shape[0])).long()
         obs = torch.cat([obs, demo[idx].to(obs.dtype)])
-    return obs.detach().clone()
+    return obs.detach().clone(), inputs
 
 
 @torch.no_grad()
@@ -147,45 +155,58 @@ def torch_actions(policy: nn.Module, obs: torch.Tensor, per_state: bool) -> torc
 
 
 def _write_checked(
-    net: nn.Module, fmt: str, out: Path, obs: torch.Tensor, expected: torch.Tensor
+    net: nn.Module,
+    fmt: str,
+    out: Path,
+    inputs: list[Input],
+    outputs: list[str],
+    arrays: list[np.ndarray],
+    expected: torch.Tensor,
 ) -> tuple[Path, Runner, dict[str, Any]]:
     """Export to a temporary file next to ``out``, check it, then move it into place."""
     out.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=out.parent, prefix=f".{out.name}.", suffix=".tmp")
     os.close(fd)
+    examples = tuple(torch.from_numpy(a[:2]) for a in arrays)
     try:
-        write = write_onnx if fmt == "onnx" else write_torchscript
         try:
-            write(net, obs[:2], tmp)
+            if fmt == "onnx":
+                write_onnx(net, examples, [i.name for i in inputs], outputs, tmp)
+            else:
+                write_torchscript(net, examples, tmp)
         except Exception as exc:
             first = next(iter(str(exc).strip().splitlines()), "")[:200]
             raise DrlrError(
                 f"torch could not export this policy to {fmt} ({type(exc).__name__}: {first}); "
                 "nothing was written: try the other format"
             ) from exc
-        run = onnx_runner(tmp) if fmt == "onnx" else torchscript_runner(tmp)
-        got = torch.as_tensor(run(obs.numpy()))
+        run = onnx_runner(tmp, inputs) if fmt == "onnx" else torchscript_runner(tmp)
+        got = torch.as_tensor(run(arrays))
         diff = float((got - expected).abs().max()) if got.shape == expected.shape else float("inf")
         if not diff <= TOLERANCE:
             raise DrlrError(
                 f"the exported {fmt} file's actions differ from the torch policy's by {diff:.3g} "
-                f"(> {TOLERANCE:g}) on {obs.shape[0]} real observations; nothing was written: "
-                "please report this with the run's config"
+                f"(> {TOLERANCE:g}) on {expected.shape[0]} real observations; nothing was "
+                "written: please report this with the run's config"
             )
         os.replace(tmp, out)
     finally:
         if os.path.exists(tmp):
             os.remove(tmp)
-    runner = onnx_runner(out) if fmt == "onnx" else torchscript_runner(out)
-    return out, runner, {"n_check": obs.shape[0], "max_diff": diff}
+    runner = onnx_runner(out, inputs) if fmt == "onnx" else torchscript_runner(out)
+    return out, runner, {"n_check": expected.shape[0], "max_diff": diff}
 
 
-def _output_names(net: nn.Module) -> list[str]:
-    return ["action", "ref_selected"] if not isinstance(net, RLPolicyNet) else ["action"]
-
-
-def write_onnx(net: nn.Module, example: torch.Tensor, path: str | os.PathLike) -> None:
+def write_onnx(
+    net: nn.Module,
+    examples: tuple[torch.Tensor, ...],
+    input_names: list[str],
+    output_names: list[str],
+    path: str | os.PathLike,
+) -> None:
     """ONNX through torch's ``torch.export``-based exporter (needs onnxscript), batch dynamic."""
+    batch = torch.export.Dim("batch", min=1)
+    dims = tuple({0: batch} for _ in examples)
     onnx_log = logging.getLogger("torch.onnx")
     level = onnx_log.level
     onnx_log.setLevel(logging.ERROR)  # "torchvision is not installed", progress lines
@@ -194,11 +215,11 @@ def write_onnx(net: nn.Module, example: torch.Tensor, path: str | os.PathLike) -
             warnings.simplefilter("ignore")
             torch.onnx.export(
                 net,
-                (example,),
+                examples,
                 str(path),
-                input_names=["observation"],
-                output_names=_output_names(net),
-                dynamic_shapes=({0: torch.export.Dim("batch", min=1)},),
+                input_names=input_names,
+                output_names=output_names,
+                dynamic_shapes=(dims,) if isinstance(net, FlattenInputs) else dims,
                 dynamo=True,
                 external_data=False,
             )
@@ -206,37 +227,42 @@ def write_onnx(net: nn.Module, example: torch.Tensor, path: str | os.PathLike) -
         onnx_log.setLevel(level)
 
 
-def write_torchscript(net: nn.Module, example: torch.Tensor, path: str | os.PathLike) -> None:
-    """TorchScript by tracing (the modules have no data-dependent control flow)."""
+def write_torchscript(
+    net: nn.Module, examples: tuple[torch.Tensor, ...], path: str | os.PathLike
+) -> None:
+    """TorchScript by tracing (the modules have no data-dependent control flow), then frozen
+    (weights folded into the graph as constants: about 10% faster at batch one)."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        traced = torch.jit.trace(net, (example,), check_trace=False)
-        torch.jit.save(traced, str(path))
+        traced = torch.jit.trace(net.eval(), examples, check_trace=False)
+        torch.jit.save(torch.jit.freeze(traced), str(path))
 
 
-def onnx_runner(path: str | os.PathLike) -> Runner:
-    """``obs -> action`` through onnxruntime on one CPU thread."""
+def onnx_runner(path: str | os.PathLike, inputs: list[Input]) -> Runner:
+    """``inputs -> action`` through onnxruntime on one CPU thread."""
     import onnxruntime as ort
 
     opts = ort.SessionOptions()
     opts.intra_op_num_threads, opts.inter_op_num_threads = 1, 1
     session = ort.InferenceSession(str(path), opts, providers=["CPUExecutionProvider"])
-    return lambda obs: session.run(["action"], {"observation": obs})[0]
+    return lambda arrays: session.run(["action"], feed(inputs, arrays))[0]
 
 
 def torchscript_runner(path: str | os.PathLike) -> Runner:
-    """``obs -> action`` through ``torch.jit.load``."""
-    module = torch.jit.load(str(path))
+    """``inputs -> action`` through ``torch.jit.load``."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # torch 2.14: "torch.jit.load is deprecated"
+        module = torch.jit.load(str(path))
 
-    def run(obs: np.ndarray) -> np.ndarray:
+    def run(arrays: list[np.ndarray]) -> np.ndarray:
         with torch.no_grad():
-            out = module(torch.from_numpy(obs))
+            out = module(*[torch.from_numpy(a) for a in arrays])
         return (out[0] if isinstance(out, tuple) else out).numpy()
 
     return run
 
 
-def latency(run: Runner, obs: np.ndarray, calls: int = LATENCY_CALLS) -> tuple[float, float]:
+def latency(run: Runner, obs: list[np.ndarray], calls: int = LATENCY_CALLS) -> tuple[float, float]:
     """(p50, p99) in microseconds of ``calls`` calls at batch one, on one thread."""
     threads = torch.get_num_threads()
     torch.set_num_threads(1)

@@ -26,11 +26,13 @@ def export_command(args: Sequence[str]) -> int:
         allow_code=bool(opts["allow_code"]),
     )
     loader = "onnxruntime" if info["format"] == "onnx" else "torch.jit.load"
-    outputs = "action" + (", ref_selected" if info["policy"] == "hybrid" else "")
+    outputs = f"action [batch, {info['act_dim']}]"
+    if info["policy"] == "hybrid":
+        outputs += ", ref_selected [batch] (bool)"
     print(
         f"drlr: wrote the {info['policy']} policy (checkpoint at {info['frames']} frames) to "
-        f"{info['path']} ({info['format']}, {info['bytes'] / 1024:.1f} KiB): observation "
-        f"[batch, {info['obs_dim']}] {info['dtype']} -> {outputs} [batch, {info['act_dim']}]"
+        f"{info['path']} ({info['format']}, {info['bytes'] / 1024:.1f} KiB): "
+        f"{', '.join(info['inputs'])} -> {outputs}"
     )
     print(
         f"drlr: checked: {loader} gives the torch policy's actions on {info['n_check']} real "

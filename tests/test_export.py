@@ -28,9 +28,8 @@ from drlr.envs import make_env
 from drlr.inference import load_agent
 from drlr.trainer import TrainingRun
 
-TRAIN = [
+BASE = [
     *FAST,
-    "env=pendulum",
     "logger=csv",
     "collector.frames_per_batch=100",
     "init_random_frames=100",
@@ -41,6 +40,7 @@ TRAIN = [
     "log_interval=100",
     "total_frames=200",
 ]
+TRAIN = ["env=pendulum", *BASE]
 SMALL_DEMO_BATCHES = ("algo.demo_batch_size=8", "algo.compare_batch_size=8")
 
 # Runs in a fresh interpreter: the file alone, with the deployment-side libraries only.
@@ -114,10 +114,10 @@ def _fresh_observations() -> torch.Tensor:
 
 
 @torch.no_grad()
-def _torch_actions(run: Path, policy: str, obs: torch.Tensor):
+def _torch_actions(run: Path, policy: str, obs: torch.Tensor, allow_code: bool = False):
     """(actions, reference chosen) of the run's torch policy; the hybrid one state at a time
     against the full demo mean of Q'(s', mu(s')) (the value the exported file stores)."""
-    algorithm, _, _, _ = load_agent(run)
+    algorithm, _, _, _ = load_agent(run, allow_code)
     with set_exploration_type(ExplorationType.DETERMINISTIC):
         if policy == "rl":
             td = TensorDict({"observation": obs}, obs.shape[:1])
@@ -227,3 +227,68 @@ def test_bad_input_fails_with_one_line(runs, tmp_path, capsys):
     rc, _, err = _export(capsys, f"checkpoint={bad}", "format=torchscript", f"out={out}")
     _one_line(rc, err, "state.pt", "cannot read the checkpoint state")
     assert not out.exists() and not list(tmp_path.glob(".policy.onnx.*"))
+
+
+# A task with a Dict observation (tests/gym_test_tasks.py: goal (2), position (2), speed (1), all
+# float64): the file takes the entries by name as gymnasium gives them; the loader below never
+# imports drlr, only gymnasium, the task's module and onnxruntime.
+DICT_LOADER = r"""
+import json, sys
+import gymnasium as gym
+import numpy as np
+import onnxruntime as ort
+import gym_test_tasks
+path, out_file = sys.argv[1:3]
+env = gym.make(gym_test_tasks.ID, goal=[0.5, -0.5])
+obs, _ = env.reset(seed=5)
+rows = []
+for _ in range(30):
+    rows.append(obs)
+    obs, *_ = env.step(env.action_space.sample())
+feed = {k: np.stack([r[k] for r in rows]) for k in rows[0]}
+session = ort.InferenceSession(path, providers=["CPUExecutionProvider"])
+inputs = [(i.name, i.type) for i in session.get_inputs()]
+action = session.run(["action"], feed)[0]
+np.savez(out_file, action=action, **feed)
+print(json.dumps({"inputs": inputs, "modules": [m for m in ("drlr", "torch") if m in sys.modules]}))
+"""
+
+
+def test_dict_observation_is_flattened_inside_the_file(tmp_path, capsys):
+    pytest.importorskip("onnxruntime", reason="pip install 'drlr[export]'")
+    import gym_test_tasks
+
+    from drlr.envs.gym_obs import flatten_arrays
+
+    run = tmp_path / "point"
+    task = ["env=gym", "env.imports=[gym_test_tasks]", f"env.id={gym_test_tasks.ID}"]
+    cfg = compose([*task, "+env.kwargs.goal=[0.5,-0.5]", *BASE, "algo=sac", f"run_dir={run}"])
+    assert TrainingRun(cfg).train()["frames"] == 200
+    out = tmp_path / "point.onnx"
+    # the run's config imports a module: opening it needs allow_code=true (docs/security.md)
+    rc, _, err = _export(capsys, f"checkpoint={run}", "format=onnx", f"out={out}")
+    _one_line(rc, err, "env.imports=[gym_test_tasks]", "allow_code=true")
+    rc, stdout, err = _export(
+        capsys, f"checkpoint={run}", "format=onnx", f"out={out}", "allow_code=true"
+    )
+    assert rc == 0, err
+    assert (
+        "goal [batch, 2] float64, position [batch, 2] float64, speed [batch, 1] float64" in stdout
+    )
+    env = {"PYTHONPATH": str(Path(__file__).parent), "PATH": "/usr/bin:/bin"}
+    res = subprocess.run(
+        [sys.executable, "-c", DICT_LOADER, str(out), str(tmp_path / "got.npz")],
+        cwd=tmp_path,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert res.returncode == 0, res.stderr[-2000:]
+    info = json.loads(res.stdout.strip().splitlines()[-1])
+    assert info["modules"] == [] and [n for n, _ in info["inputs"]] == ["goal", "position", "speed"]
+    got = np.load(tmp_path / "got.npz")
+    layout = [("goal", 2), ("position", 2), ("speed", 1)]
+    flat = torch.from_numpy(flatten_arrays({k: got[k] for k, _ in layout}, layout, batch_dims=1))
+    expected, _ = _torch_actions(run, "rl", flat, allow_code=True)
+    assert np.abs(got["action"] - expected.numpy()).max() <= 1e-5
