@@ -19,7 +19,7 @@ from torchrl.envs import EnvBase
 
 from drlr import DrlrError
 
-COLLECTOR_KINDS = ("single", "multisync", "multiasync")
+COLLECTOR_KINDS = ("single", "multisync", "multiasync", "ray")
 
 
 def make_collector(
@@ -51,6 +51,10 @@ def make_collector(
     )
     if kind == "single":
         return Collector(env_fn, policy, **common)
+    if kind == "ray":
+        from drlr.collectors.ray import make_ray_collector
+
+        return make_ray_collector(collector_cfg, env_fn, policy, common)
     workers = int(collector_cfg.get("num_workers", 2))
     if workers < 1:
         raise DrlrError(f"collector.num_workers must be >= 1, got {workers}")

@@ -1,0 +1,106 @@
+"""``collector=ray``: TorchRL's RayCollector on a local Ray cluster of 2 CPUs started here.
+
+A DRLR run on Pendulum (200 frames, 2 remote workers) checks after every weight update that each
+worker's policy (actor, reference, target critic parameters, demo states and the selector's
+cached demo-side value) hashes to the learner's, and that the hash changes between rounds (the
+weights shipped are the updated ones). A worker whose weights were not shipped is detected.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+from conftest import FAST
+
+from drlr.config import compose
+from drlr.envs import make_env
+from drlr.trainer import TrainingRun
+
+ray = pytest.importorskip("ray", reason="pip install 'drlr[ray]'")
+
+TRAIN = [
+    *FAST,
+    "env=pendulum",
+    "algo=drlr",
+    "logger=csv",
+    "collector=ray",
+    "collector.num_workers=2",
+    "collector.verify_weights=true",
+    "collector.frames_per_batch=50",
+    "init_random_frames=50",
+    "algo.demo_batch_size=8",
+    "algo.compare_batch_size=8",
+    "ref.steps=20",
+    "eval.interval=0",
+    "reference.eval_episodes=0",
+    "checkpoint.interval=200",
+    "log_interval=100",
+    "total_frames=200",
+]
+
+
+@pytest.fixture(scope="module")
+def local_cluster():
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    yield
+    ray.shutdown()
+
+
+def _demos(path):
+    env = make_env({"name": "Pendulum-v1", "max_episode_steps": 20}, seed=3)
+    torch.manual_seed(0)
+    ep = env.rollout(60, break_when_any_done=False)
+    env.close()
+    np.savez(
+        path,
+        observations=ep["observation"].numpy(),
+        actions=ep["action"].numpy(),
+        rewards=ep["next", "reward"].reshape(-1).numpy(),
+        terminations=ep["next", "terminated"].reshape(-1).numpy(),
+        truncations=ep["next", "truncated"].reshape(-1).numpy(),
+    )
+    return path
+
+
+def test_ray_workers_act_with_the_updated_selector(local_cluster, tmp_path):
+    from drlr.collectors.ray import policy_hash
+
+    demos = _demos(tmp_path / "demos.npz")
+    run = TrainingRun(compose([*TRAIN, f"demos.path={demos}", f"run_dir={tmp_path / 'run'}"]))
+    result = run.train()
+    assert result["frames"] == 200
+    checks = run.collector.weight_checks
+    # the first sync, then one per update round (rounds after the 50 random frames)
+    assert len(checks) >= 4, checks
+    for learner, workers in checks:
+        assert workers == [learner, learner]
+    learners = [learner for learner, _ in checks]
+    assert len(set(learners[1:])) == len(learners) - 1  # every round shipped new weights
+    assert learners[-1] == policy_hash(run.algorithm.exploration_policy)
+    selector = run.algorithm.exploration_policy
+    assert "demo_value" in dict(selector.named_buffers()) and not torch.isnan(selector.demo_value)
+
+
+def test_stale_worker_weights_are_detected(local_cluster):
+    from drlr.collectors import make_collector
+    from drlr.collectors.ray import policy_hash
+    from drlr.envs import EnvFactory
+    from drlr.nets import make_sac_actor
+
+    env_fn = EnvFactory({"name": "Pendulum-v1", "max_episode_steps": 50})
+    env = env_fn()
+    actor = make_sac_actor(3, env.action_spec_unbatched)
+    env.close()
+    cfg = {"kind": "ray", "num_workers": 2, "frames_per_batch": 20, "verify_weights": True}
+    collector = make_collector(cfg, env_fn, actor, total_frames=40)
+    try:
+        before = policy_hash(actor)
+        assert collector.worker_policy_hashes() == [before, before]
+        with torch.no_grad():
+            next(actor.parameters()).add_(1.0)  # a learner update not shipped yet
+        assert collector.worker_policy_hashes() == [before, before] != [policy_hash(actor)] * 2
+        collector.update_policy_weights_()
+        assert collector.worker_policy_hashes() == [policy_hash(actor)] * 2
+    finally:
+        collector.shutdown()
