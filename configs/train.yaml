@@ -20,6 +20,7 @@ threads: 1                  # torch intra-op threads of the learner (1: fastest 
 demos:
   path: null                # Minari dataset folder or .npz; null = the task's shipped demos, if any
   prefill_replay: null      # copy the first N demo transitions into online replay; null = the algo's prefill_replay (else 0)
+  clip_actions: false       # clip demo actions into the env's action box; false = a demo action outside it is an error
 
 reference:
   checkpoint: null          # reference policy file (drlr ref train); null = train one at start

@@ -58,6 +58,30 @@ def parse_pairs(
 
 
 def _env_config(env: str | None, env_overrides: list[str], command: str) -> dict[str, Any]:
+def _option_types() -> dict[str, dict[str, Any]]:
+    """The types of each command's ``key=value`` options (:mod:`drlr.config_schema`)."""
+    from drlr import config_schema as s
+
+    seed = s.Int(0, 2**31 - 1)
+    return {
+        "eval": {
+            "episodes": s.Int(1),
+            "video": s.checked(lambda v: isinstance(v, bool | str), "true, false or a file", False),
+            "seed": s.Int(0, 2**31 - 1, nullable=True),
+            "allow_code": s.Bool(),
+        },
+        "demos record": {"n": s.Int(1), "noise": s.Float(0), "seed": seed, "max_frames": s.Int(1)},
+        "expert": {"episodes": s.Int(1), "noise": s.Float(0), "seed": seed},
+        "ref train": {"seed": seed, "clip_actions": s.Bool()},
+    }
+
+
+def _check_options(command: str, opts: dict[str, Any]) -> None:
+    from drlr.config_schema import validate_options
+
+    validate_options(command, opts, _option_types()[command])
+
+
     from drlr.config import compose
     from drlr.trainer import plain
 
@@ -90,6 +114,26 @@ def _check_resumed_config(args: Sequence[str], allow_code: bool) -> None:
 
 
 def cmd_train(args: Sequence[str]) -> int:
+def _open_run(cfg: Any, run_cls: Callable[..., Any]) -> Any:
+    """Build the run after checking its run dir; a refused build leaves no new run dir behind."""
+    from omegaconf import read_write
+
+    from drlr.run_dirs import check_run_dir, default_run_dir, remove_if_created
+
+    resume = cfg.get("resume")
+    if not resume and not cfg.run_dir:
+        with read_write(cfg):
+            cfg.run_dir = str(default_run_dir(cfg))
+    path = resume or cfg.run_dir
+    check_run_dir(path, resume=bool(resume))
+    existed = os.path.exists(path)
+    try:
+        return run_cls(cfg, resume=resume)
+    except DrlrError:
+        remove_if_created(path, existed)
+        raise
+
+
     from drlr.config import compose
     from drlr.trainer import TrainingRun
 
@@ -100,7 +144,7 @@ def cmd_train(args: Sequence[str]) -> int:
     allow_code, args = _allow_code(args)
     _check_resumed_config(args, allow_code)
     cfg = compose(args)
-    run = TrainingRun(cfg, resume=cfg.get("resume"))
+    run = _open_run(cfg, TrainingRun)
     print(f"drlr: run directory {run.run_dir}", flush=True)
     result = run.train()
     from drlr.evaluation import format_evaluations
@@ -145,6 +189,7 @@ def cmd_eval(args: Sequence[str]) -> int:
         str(opts["checkpoint"]),
         int(opts["episodes"]),
         opts["video"],
+    _check_options("eval", opts)
         opts["policy"],
         opts["seed"],
         allow_code=bool(opts["allow_code"]),
@@ -197,6 +242,7 @@ def cmd_demos(args: Sequence[str]) -> int:
         opts["out"]
         or f"demos/{env_cfg['name']}-{opts['quality'] or 'expert'}-n{opts['n']}-s{opts['seed']}"
     )
+    _check_options("demos record", opts)
     path, episodes = record_demos(
         env_cfg,
         int(opts["n"]),
@@ -230,6 +276,7 @@ def cmd_expert(args: Sequence[str]) -> int:
     env = make_env(env_cfg, seed=int(opts["seed"]), render=opts["video"] is not None)
     try:
         metrics, _ = evaluate(
+    _check_options("expert", opts)
             expert,
             env,
             int(opts["episodes"]),
@@ -260,7 +307,9 @@ def cmd_ref(args: Sequence[str]) -> int:
 
 def cmd_report(args: Sequence[str]) -> int:
     from drlr.report import report_command
+    allowed["clip_actions"] = False  # clip demo actions into the env's action box
 
+    _check_options("ref train", opts)
     path = report_command(args)
     print(f"drlr: report written to {path} (figures and summary.csv beside it)")
     return 0

@@ -4,7 +4,9 @@ The tree lives in :mod:`drlr.configs` (``train.yaml`` plus the groups ``env/``, 
 ``collector/``, ``logger/``, ``ref/``). Overrides use Hydra's syntax (``algo=drlr``,
 ``collector.num_workers=4``, ``+algo.new_key=1`` to add a key). Unknown keys and groups raise a
 :class:`~drlr.DrlrError` with one line naming the key. ``resume=<run dir>`` starts from the config
-saved in that run and applies the other overrides on top of it.
+saved in that run and applies the other overrides on top of it. Every composed config is then
+checked against the typed schema of :mod:`drlr.config_schema` (types, ranges, choices, cross-key
+rules) before anything reads or writes a file.
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ from omegaconf import DictConfig, OmegaConf, read_write
 from omegaconf.errors import OmegaConfBaseException
 
 from drlr import DrlrError
+from drlr.config_schema import validate_config
 
 
 def _first_line(exc: BaseException) -> str:
@@ -63,6 +66,7 @@ def compose(overrides: Sequence[str] = (), config_name: str = "train") -> DictCo
     finally:
         GlobalHydra.instance().clear()
     OmegaConf.set_struct(cfg, True)
+    validate_config(cfg)
     return cfg
 
 
@@ -90,4 +94,5 @@ def _resume_config(run_dir: str, overrides: list[str]) -> DictConfig:
             raise DrlrError(f"bad config override {override!r}: {_first_line(exc)}") from exc
     with read_write(cfg):
         cfg.resume = run_dir
+    validate_config(cfg)
     return cfg

@@ -3,8 +3,10 @@
 - **Demo datasets** are Minari datasets on local disk (``<dir>/data/main_data.hdf5`` +
   ``metadata.json``; no download), written by :func:`write_minari` and read by :func:`read_minari`.
   Flat ``.npz`` files import through :func:`read_npz`. Every dataset is checked against the env's
-  specs by :func:`validate_demos` (shapes, dtypes, finiteness), with an error naming the file, the
-  field and the expected shape. Dict observations (a Minari Dict space, ``observations/<entry>``
+  specs by :func:`validate_demos` (shapes, dtypes, finiteness, the row count of every field,
+  episode boundaries, actions inside the env's action box), with an error naming the file, the
+  field, the first bad row and what is expected. Actions outside the box are refused unless the
+  caller asks to clip them (``demos.clip_actions=true``). Dict observations (a Minari Dict space, ``observations/<entry>``
   fields of an ``.npz``) are flattened by the env's layout (:mod:`drlr.envs.gym_obs`); a flat
   dataset that names its layout (``obs_keys``) is checked against the env's.
 - **Online replay** (:func:`make_online_replay`) is TorchRL's prioritized buffer (the priority is
@@ -97,8 +99,46 @@ def transitions(
 # ----------------------------------------------------------------------------------- validation
 
 
+def _where(demos: TensorDictBase | None, i: int) -> str:
+    """Row ``i`` of the transitions, named as in the file (``row`` / ``episode`` + ``step`` columns)."""
+    keys = () if demos is None else demos.keys()
+    if "row" in keys:
+        return f"row {int(demos['row'][i])}"
+    if "episode" in keys and "step" in keys:
+        return f"row {i} (episode {int(demos['episode'][i])}, step {int(demos['step'][i])})"
+    return f"row {i}"
+
+
+def _numeric(source: str, field: str, value: Any) -> np.ndarray:
+    """``value`` as a numeric (bool, integer or float) array, else a one-line error."""
+    try:
+        arr = np.asarray(value)
+    except Exception:  # ragged lists and the like
+        arr = np.asarray([], dtype=object)
+    if arr.dtype.kind not in "biuf":
+        raise DrlrError(
+            f"{source}: field '{field}' holds {arr.dtype} values, expected numbers (floats, ints or bools)"
+        )
+    return arr
+
+
+def _flags(source: str, field: str, value: np.ndarray, offset: str = "row") -> None:
+    """Episode-end flags must be booleans or 0/1."""
+    flat = value.reshape(-1)
+    bad = np.flatnonzero(~np.isin(flat, (0, 1)))
+    if bad.size:
+        raise DrlrError(
+            f"{source}: field '{field}' must hold 0/1 (or true/false), {offset} {int(bad[0])} holds {flat[bad[0]]!r}"
+        )
+
+
 def _check_field(
-    source: str, field: str, value: torch.Tensor, trailing: Sequence[int], n: int | None
+    source: str,
+    field: str,
+    value: torch.Tensor,
+    trailing: Sequence[int],
+    n: int | None,
+    demos: TensorDictBase | None = None,
 ) -> None:
     expected = f"(N, {', '.join(map(str, trailing))})" if trailing else "(N,)"
     if value.ndim != 1 + len(trailing) or tuple(value.shape[1:]) != tuple(trailing):
@@ -112,8 +152,49 @@ def _check_field(
     if value.is_floating_point() and not torch.isfinite(value).all():
         bad = int((~torch.isfinite(value)).reshape(value.shape[0], -1).any(-1).nonzero()[0, 0])
         raise DrlrError(
-            f"{source}: field '{field}' holds NaN or inf (first at row {bad}); fix or drop those rows"
+            f"{source}: field '{field}' holds NaN or inf (first at {_where(demos, bad)}); fix or drop those rows"
         )
+
+
+def action_box(spec: Any) -> tuple[torch.Tensor, torch.Tensor] | None:
+    """(low, high) of a bounded TorchRL action spec; None for a plain shape or no bounds."""
+    space = getattr(spec, "space", None)
+    low, high = getattr(space, "low", None), getattr(space, "high", None)
+    if low is None or high is None:
+        return None
+    return torch.as_tensor(low).float().reshape(-1), torch.as_tensor(high).float().reshape(-1)
+
+
+def check_action_bounds(
+    demos: TensorDictBase,
+    box: tuple[torch.Tensor, torch.Tensor],
+    source: str,
+    clip: bool = False,
+    clip_hint: str = "demos.clip_actions=true",
+) -> TensorDictBase:
+    """Refuse demo actions outside the env's action box (naming the first bad row), or clip them.
+
+    A tolerance of 1e-5 (times the bound's size, at least 1) absorbs float32 rounding of actions
+    recorded at the bound. ``clip``: clamp every action into the box instead.
+    """
+    low, high = box
+    action = demos["action"].reshape(demos.shape[0], -1)
+    if clip:
+        demos.set(
+            "action", torch.maximum(torch.minimum(action, high), low).reshape(demos["action"].shape)
+        )
+        return demos
+    tol_lo = 1e-5 * low.abs().clamp(min=1.0)
+    tol_hi = 1e-5 * high.abs().clamp(min=1.0)
+    outside = (action < low - tol_lo) | (action > high + tol_hi)
+    if outside.any():
+        i, d = (int(x) for x in outside.nonzero()[0])
+        raise DrlrError(
+            f"{source}: action {d} of {_where(demos, i)} is {float(action[i, d]):.6g}, outside the env's "
+            f"action box [{float(low[d]):.6g}, {float(high[d]):.6g}]: use demos recorded on this task, "
+            f"or pass {clip_hint} to clip them into the box"
+        )
+    return demos
 
 
 def validate_demos(
@@ -135,7 +216,7 @@ def validate_demos(
         name = key if isinstance(key, str) else "next_" + key[1]
         if key not in demos.keys(include_nested=True):
             raise DrlrError(f"{source}: field '{name}' is missing")
-        _check_field(source, name, demos.get(key), trailing, n)
+        _check_field(source, name, demos.get(key), trailing, n, demos)
     return demos
 
 
@@ -270,24 +351,56 @@ def read_minari(path: str | os.PathLike, layout: Layout | None = None) -> Tensor
         if isinstance(ep.observations, dict):
             obs = _flatten_dict_obs(str(path), ep.observations, layout, "observations")
         else:
-            obs = torch.as_tensor(np.asarray(ep.observations))
+            obs = torch.as_tensor(_numeric(f"{path}: episode {i}", "observations", ep.observations))
         if obs.ndim != 2:
             raise DrlrError(
                 f"{path}: episode {i} field 'observations' has shape {tuple(obs.shape)}, expected (T+1, obs_dim)"
             )
+        fields = _minari_fields(str(path), i, ep, obs)
         td = transitions(
             obs[:-1],
-            torch.as_tensor(np.asarray(ep.actions)),
-            torch.as_tensor(ep.rewards),
+            fields["actions"],
+            fields["rewards"],
             obs[1:],
-            torch.as_tensor(ep.terminations),
-            torch.as_tensor(ep.truncations),
+            fields["terminations"],
+            fields["truncations"],
         )
         td["episode"] = torch.full((td.shape[0],), i, dtype=torch.long)
+        td["step"] = torch.arange(td.shape[0])
         parts.append(td)
     if not parts:
         raise DrlrError(f"{path}: the dataset holds no episodes")
     return torch.cat(parts, 0)
+
+
+def _minari_fields(source: str, i: int, ep: Any, obs: torch.Tensor) -> dict[str, torch.Tensor]:
+    """An episode's per-step fields, checked: numbers, T rows each (T + 1 observations), 0/1
+    episode-end flags set at the last step only."""
+    raw = {k: getattr(ep, k) for k in ("actions", "rewards", "terminations", "truncations")}
+    arrays = {k: _numeric(f"{source}: episode {i}", k, v) for k, v in raw.items()}
+    steps = arrays["actions"].shape[0] if arrays["actions"].ndim else 0
+    if obs.shape[0] != steps + 1:
+        raise DrlrError(
+            f"{source}: episode {i} has {obs.shape[0]} observations for {steps} actions, expected "
+            f"{steps + 1} (one more than the steps)"
+        )
+    for k in ("rewards", "terminations", "truncations"):
+        if arrays[k].reshape(-1).shape[0] != steps or arrays[k].ndim > 2:
+            raise DrlrError(
+                f"{source}: episode {i} field '{k}' has shape {arrays[k].shape}, expected ({steps},) like 'actions'"
+            )
+    for k in ("terminations", "truncations"):
+        _flags(f"{source}: episode {i}", k, arrays[k], offset="step")
+        early = np.flatnonzero(arrays[k].reshape(-1)[:-1])
+        if early.size:
+            raise DrlrError(
+                f"{source}: episode {i} field '{k}' ends the episode at step {int(early[0])} of "
+                f"{steps}: an episode may end only at its last step; split it into episodes"
+            )
+    return {
+        k: torch.as_tensor(v.reshape(steps, *v.shape[1:]) if k == "actions" else v.reshape(steps))
+        for k, v in arrays.items()
+    }
 
 
 # -------------------------------------------------------------------------------------------- npz
@@ -334,13 +447,8 @@ def read_npz(path: str | os.PathLike, layout: Layout | None = None) -> TensorDic
         raise DrlrError(
             f"{path}: field '{missing[0]}' is missing (needed: {', '.join(_NPZ_FIELDS)})"
         )
-    t = {k: torch.as_tensor(v) for k, v in arrays.items()}
+    t = _npz_fields(str(path), arrays)
     obs, n = t["observations"], t["observations"].shape[0]
-    for k in ("actions", "rewards", "terminations", "truncations"):
-        if t[k].shape[0] != n:
-            raise DrlrError(
-                f"{path}: field '{k}' has {t[k].shape[0]} rows, expected {n} like 'observations'"
-            )
     term, trunc = t["terminations"].bool().reshape(n), t["truncations"].bool().reshape(n)
     if "next_observations" in t:
         nxt, keep = t["next_observations"], torch.ones(n, dtype=torch.bool)
@@ -350,7 +458,7 @@ def read_npz(path: str | os.PathLike, layout: Layout | None = None) -> TensorDic
         nxt[end] = obs[end]
         keep = ~(trunc & ~term)
         keep[-1] = keep[-1] & bool(term[-1])
-    return transitions(
+    td = transitions(
         obs[keep],
         t["actions"][keep],
         t["rewards"].reshape(n)[keep],
@@ -358,26 +466,57 @@ def read_npz(path: str | os.PathLike, layout: Layout | None = None) -> TensorDic
         term[keep],
         trunc[keep],
     )
+    td["row"] = keep.nonzero().reshape(-1)  # the file's row of each transition (for messages)
+    return td
+
+
+def _npz_fields(source: str, arrays: dict[str, Any]) -> dict[str, torch.Tensor]:
+    """The ``.npz`` fields as tensors, checked: numbers, the same row count everywhere, one
+    value per row for rewards and the 0/1 episode-end flags."""
+    fields = [k for k in (*_NPZ_FIELDS, "next_observations") if k in arrays]
+    checked = {k: _numeric(source, k, arrays[k]) for k in fields}
+    n = checked["observations"].shape[0] if checked["observations"].ndim else 0
+    for k, v in checked.items():
+        rows = v.shape[0] if v.ndim else 0
+        if rows != n:
+            raise DrlrError(
+                f"{source}: field '{k}' has {rows} rows, expected {n} like 'observations'"
+            )
+    for k in ("rewards", "terminations", "truncations"):
+        if checked[k].ndim > 2 or checked[k].reshape(n, -1).shape[1] != 1:
+            raise DrlrError(f"{source}: field '{k}' has shape {checked[k].shape}, expected ({n},)")
+    for k in ("terminations", "truncations"):
+        _flags(source, k, checked[k])
+    return {k: torch.as_tensor(v) for k, v in checked.items()}
 
 
 def load_demos(
     path: str | os.PathLike,
     obs_shape: Sequence[int],
-    action_shape: Sequence[int],
+    action_shape: Any,
     obs_layout: Layout | None = None,
+    clip_actions: bool = False,
+    clip_hint: str = "demos.clip_actions=true",
 ) -> TensorDict:
     """Read and validate a demo dataset: a Minari dataset folder or an ``.npz`` file.
 
+    ``action_shape``: the env's action spec (a bounded spec also bounds the demo actions:
+    :func:`check_action_bounds`, with ``clip_actions`` to clip instead of refusing) or a shape.
     ``obs_layout``: how the env flattens its Dict observation (:func:`drlr.envs.observation_layout`;
     None for a flat one): Dict demos are flattened by it, named flat layouts checked against it.
     """
+    box = action_box(action_shape)
+    action_shape = tuple(getattr(action_shape, "shape", action_shape))
     p = Path(path).expanduser()
     if not p.exists():
         raise DrlrError(
             f"{path}: no such demo dataset; record one with `drlr demos record` or fix demos.path"
         )
     demos = read_npz(p, obs_layout) if p.suffix == ".npz" else read_minari(p, obs_layout)
-    return validate_demos(demos, obs_shape, action_shape, str(path))
+    demos = validate_demos(demos, obs_shape, action_shape, str(path))
+    if box is not None and box[0].shape == (int(np.prod(action_shape)),):
+        demos = check_action_bounds(demos, box, str(path), clip_actions, clip_hint)
+    return demos
 
 
 # ---------------------------------------------------------------------------------------- buffers

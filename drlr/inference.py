@@ -33,7 +33,7 @@ def load_agent(
     env = make_env(plain(cfg.env))
     obs_dim, action_spec = env.observation_spec["observation"].shape[-1], env.action_spec_unbatched
     env.close()
-    demos = load_run_demos(cfg, obs_dim, tuple(action_spec.shape))
+    demos = load_run_demos(cfg, obs_dim, action_spec)
     reference = run_reference(cfg, run_dir, demos, obs_dim, action_spec)
     algorithm = build_algorithm(cfg, obs_dim, action_spec, demos, reference)
     algorithm.loss.load_state_dict(state["loss"])

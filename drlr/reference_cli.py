@@ -26,7 +26,8 @@ def train_reference_command(opts: dict[str, Any], overrides: list[str]) -> tuple
     obs_dim, action_spec = env.observation_spec["observation"].shape[-1], env.action_spec_unbatched
     env.close()
     layout = observation_layout(env_cfg)  # Dict demos are flattened as the env's observation
-    demos = load_demos(opts["demos"], (obs_dim,), tuple(action_spec.shape), layout)
+    clip = bool(opts.get("clip_actions"))
+    demos = load_demos(opts["demos"], (obs_dim,), action_spec, layout, clip, "clip_actions=true")
     module = train_reference(ref_cfg, demos, obs_dim, action_spec, seed=int(opts["seed"]))
     out = Path(opts["out"] or f"reference-{env_cfg['name']}-{ref_cfg['kind']}.pt")
     save_reference(out, module, ref_cfg, fingerprint(demos), obs_dim, action_spec)

@@ -48,6 +48,7 @@ from drlr.hooks import (
 from drlr.loggers import make_logger
 from drlr.losses import Algorithm, BuildContext, make_algorithm
 from drlr.reference_eval import log_reference_at_start
+from drlr.run_dirs import check_run_dir
 from drlr.selection import refresh_selector
 from drlr.updates import AlgorithmStepper
 
@@ -102,12 +103,16 @@ def resolve_demo_path(cfg: DictConfig) -> Path:
     return Path(path)
 
 
-def load_run_demos(cfg: DictConfig, obs_dim: int, action_shape: tuple[int, ...]):
-    """The run's demo transitions, or None when the algorithm needs none."""
+def load_run_demos(cfg: DictConfig, obs_dim: int, action_shape: Any):
+    """The run's demo transitions, or None when the algorithm needs none.
+
+    ``action_shape``: the env's action spec (its box bounds the demo actions; ``demos.clip_actions``
+    clips instead of refusing) or a shape."""
     if not needs_demos(cfg):
         return None
     layout = observation_layout(plain(cfg.env))  # how Dict demos are flattened, as the env
-    return load_demos(resolve_demo_path(cfg), (obs_dim,), action_shape, layout)
+    clip = bool(cfg.demos.get("clip_actions", False))
+    return load_demos(resolve_demo_path(cfg), (obs_dim,), action_shape, layout, clip)
 
 
 def run_reference(cfg: DictConfig, run_dir: Path, demos, obs_dim: int, action_spec):
@@ -149,7 +154,7 @@ class TrainingRun:
         )
         self.obs_dim = self.eval_env.observation_spec["observation"].shape[-1]
         self.action_spec = self.eval_env.action_spec_unbatched
-        self.demos = load_run_demos(cfg, self.obs_dim, tuple(self.action_spec.shape))
+        self.demos = load_run_demos(cfg, self.obs_dim, self.action_spec)
         self.run_dir = self._make_run_dir(resume)
         self.reference = run_reference(
             cfg, self.run_dir, self.demos, self.obs_dim, self.action_spec
@@ -183,10 +188,7 @@ class TrainingRun:
             or f"runs/{self.cfg.env.name}-{self.cfg.algo.name}-s{self.cfg.seed}-{dt.datetime.now():%Y%m%d-%H%M%S}"
         )
         run_dir = Path(name)
-        if (run_dir / "checkpoints").exists():
-            raise DrlrError(
-                f"{run_dir} already holds a run: resume it with resume={run_dir} or choose another run_dir"
-            )
+        check_run_dir(run_dir)  # a file, not writable, a run, other files: refused (one line)
         run_dir.mkdir(parents=True, exist_ok=True)
         OmegaConf.save(self.cfg, run_dir / "config.yaml")
         return run_dir

@@ -1,0 +1,85 @@
+"""Where a training run writes, checked before it writes anything.
+
+:func:`check_run_dir` refuses, in one line with the fix, a ``run_dir`` that is a file (or lies
+under one), that cannot be written, that already holds a run (resume it instead), or that holds
+files without a checkpoint (a run stopped before its first checkpoint, or a folder of other
+files: reusing it would overwrite them). ``drlr train`` calls it before it builds anything and,
+when building the run fails with a :class:`~drlr.DrlrError`, removes the run dir it created
+(:func:`remove_if_created`), so a refused run leaves nothing behind.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+import os
+import shutil
+import tempfile
+from pathlib import Path
+from typing import Any
+
+from drlr import DrlrError
+
+
+def default_run_dir(cfg: Any) -> Path:
+    """``runs/<env>-<algo>-s<seed>-<time>``: the run dir of a run given no ``run_dir``."""
+    stamp = f"{dt.datetime.now():%Y%m%d-%H%M%S}"
+    return Path(f"runs/{cfg.env.name}-{cfg.algo.name}-s{cfg.seed}-{stamp}")
+
+
+def _existing_ancestor(path: Path) -> Path:
+    path = path.absolute()
+    while not path.exists() and path != path.parent:
+        path = path.parent
+    return path
+
+
+def _writable(folder: Path) -> bool:
+    """Whether a file can be created in ``folder`` (a real probe: permissions, read-only mounts,
+    and root's access on pseudo file systems all answer differently to ``os.access``)."""
+    try:
+        probe = tempfile.mkdtemp(prefix=".drlr-write-probe-", dir=folder)
+    except OSError:
+        return False
+    os.rmdir(probe)
+    return True
+
+
+def check_run_dir(path: str | os.PathLike, resume: bool = False) -> None:
+    """Refuse a run dir the run could not (or must not) write into; see the module docstring."""
+    path = Path(path)
+    key = "resume" if resume else "run_dir"
+    if path.exists() and not path.is_dir():
+        raise DrlrError(f"{key}={path} is a file, not a folder: choose another {key}")
+    base = _existing_ancestor(path)
+    if not base.is_dir():
+        raise DrlrError(f"{key}={path}: {base} is a file, not a folder: choose another {key}")
+    if not _writable(base):
+        raise DrlrError(
+            f"{key}={path}: {base} is not writable: choose a writable {key}"
+            + (" or copy the run somewhere writable and resume the copy" if resume else "")
+        )
+    if resume:
+        ckpts = path / "checkpoints"
+        if ckpts.is_dir() and not _writable(ckpts):
+            raise DrlrError(
+                f"resume={path}: {ckpts} is not writable: copy the run and resume the copy"
+            )
+        return
+    if not path.is_dir():
+        return
+    if (path / "checkpoints").exists():
+        raise DrlrError(
+            f"{path} already holds a run: resume it with resume={path} or choose another run_dir"
+        )
+    if any(path.iterdir()):
+        raise DrlrError(
+            f"run_dir={path} holds files but no checkpoint (a run stopped before its first "
+            "checkpoint, or other files): delete it or choose another run_dir"
+        )
+
+
+def remove_if_created(path: str | os.PathLike, existed: bool) -> None:
+    """Remove ``path`` when this command created it and it holds no checkpoint."""
+    path = Path(path)
+    if not existed and path.is_dir() and not (path / "checkpoints").exists():
+        shutil.rmtree(path, ignore_errors=True)
