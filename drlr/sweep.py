@@ -49,8 +49,19 @@ from drlr import DrlrError, __version__
 
 SWEEP_FILE = "sweep.yaml"
 # drlr's own sweep options (not passed to the cells), with the Hydra spellings accepted for them.
-OPTIONS = {"sweep.dir": None, "sweep.jobs": None, "sweep.cores": None, "sweep.plan_only": False}
-ALIASES = {"hydra.sweep.dir": "sweep.dir", "hydra.launcher.n_jobs": "sweep.jobs"}
+OPTIONS = {
+    "sweep.dir": None,
+    "sweep.jobs": None,
+    "sweep.cores": None,
+    "sweep.plan_only": False,
+    "sweep.launcher": "local",  # local | ray (drlr.sweep_ray: cells as Ray tasks)
+    "sweep.address": None,  # ray: null = a local cluster of sweep.jobs CPUs; auto | ray://<head>:10001
+}
+ALIASES = {
+    "hydra.sweep.dir": "sweep.dir",
+    "hydra.launcher.n_jobs": "sweep.jobs",
+    "hydra/launcher": "sweep.launcher",
+}
 _UNSAFE = re.compile(r"[^A-Za-z0-9_.+-]+")
 
 
@@ -373,6 +384,8 @@ def run_sweep(args: Sequence[str], command: Sequence[str] = ()) -> int:
     are complete, 1 when some failed or run elsewhere."""
     grid = parse_grid(args)
     opts = grid.options
+    if opts["sweep.launcher"] not in ("local", "ray"):
+        raise DrlrError(f"hydra/launcher={opts['sweep.launcher']}: choose local or ray")
     sweep_dir = Path(opts["sweep.dir"] or default_sweep_dir(grid))
     if sweep_dir.exists() and not sweep_dir.is_dir():
         raise DrlrError(f"sweep.dir={sweep_dir} is a file; choose a directory")
@@ -404,7 +417,13 @@ def run_sweep(args: Sequence[str], command: Sequence[str] = ()) -> int:
             flush=True,
         )
 
-    results = LocalLauncher(sweep_dir, grid, cores, jobs).run(todo, report)
+    if opts["sweep.launcher"] == "ray":
+        from drlr.sweep_ray import RayLauncher
+
+        launcher: Any = RayLauncher(sweep_dir, grid, opts["sweep.address"], jobs)
+    else:
+        launcher = LocalLauncher(sweep_dir, grid, cores, jobs)
+    results = launcher.run(todo, report)
     bad = [r for r in results if r.status != "complete"]
     print(
         f"drlr sweep: {len(grid.cells) - len(bad)} of {len(grid.cells)} cells complete in {sweep_dir}"

@@ -104,3 +104,37 @@ def test_stale_worker_weights_are_detected(local_cluster):
         assert collector.worker_policy_hashes() == [policy_hash(actor)] * 2
     finally:
         collector.shutdown()
+
+
+SWEEP_CELL = [
+    "env=pendulum",
+    "algo=sac",
+    "total_frames=200",
+    "checkpoint.interval=100",
+    "eval.interval=200",
+    "eval.episodes=1",
+    "log_interval=100",
+    "logger=csv",
+    *FAST,
+]
+
+
+def test_a_sweep_through_the_ray_launcher_completes_and_reports(local_cluster, tmp_path, capsys):
+    from drlr.cli import main
+    from drlr.sweep import cell_state, checkpoint_frames
+
+    sweep_dir = tmp_path / "sweep"
+    args = ["train", "-m", "seed=1,2", *SWEEP_CELL, "hydra/launcher=ray", "sweep.jobs=2"]
+    assert main([*args, f"sweep.dir={sweep_dir}"]) == 0, capsys.readouterr()
+    out = capsys.readouterr().out
+    assert "2 of 2 cells complete" in out and out.count("complete on ray") == 2, out
+    for cell in ("1", "2"):
+        assert cell_state(sweep_dir / cell) == "complete"
+        assert checkpoint_frames(sweep_dir / cell) == 200
+        assert " fresh on ray " in (sweep_dir / "logs" / f"{cell}.log").read_text()
+    # run again: both cells are complete, nothing is redone
+    assert main([*args, f"sweep.dir={sweep_dir}"]) == 0
+    assert "2 complete, 0 to resume, 0 to start" in capsys.readouterr().out
+    assert main(["report", str(sweep_dir), f"out={tmp_path / 'report'}"]) == 0
+    report = capsys.readouterr().out
+    assert "report written to" in report, report
