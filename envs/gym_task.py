@@ -20,7 +20,9 @@ observation a float32 ``observation`` vector and its action a ``Bounded`` box.
 
 from __future__ import annotations
 
+import contextlib
 import importlib
+import io
 import json
 from collections.abc import Mapping
 from typing import Any
@@ -65,6 +67,16 @@ def _import(module: str, what: str) -> None:
         ) from exc
 
 
+def _register_gymnasium_robotics() -> None:
+    """Import gymnasium-robotics (a dependency), without its import-time notice on stderr."""
+    try:
+        with contextlib.redirect_stderr(io.StringIO()):
+            import gymnasium_robotics
+    except ImportError:
+        return
+    gym.register_envs(gymnasium_robotics)
+
+
 def resolve_id(env_id: str, imports: list[str] | tuple[str, ...] = ()) -> str:
     """The registered id of ``env_id`` after its imports (``module:id`` imports ``module``)."""
     if isinstance(imports, str):
@@ -75,12 +87,7 @@ def resolve_id(env_id: str, imports: list[str] | tuple[str, ...] = ()) -> str:
     if sep:
         _import(module, f"env.id={env_id}")
     if name not in gym.registry:
-        try:
-            import gymnasium_robotics
-
-            gym.register_envs(gymnasium_robotics)
-        except ImportError:
-            pass
+        _register_gymnasium_robotics()
     if name not in gym.registry:
         raise DrlrError(
             f"unknown environment {name!r}: not a registered gymnasium id; if a package registers "

@@ -5,7 +5,7 @@
 # Keys not listed here are an error.
 name: ${.id}              # label of run dirs and recorded datasets (default: the id)
 id: Pendulum-v1           # gymnasium id, or gymnasium's module:id form (imports module first)
-kwargs: {}                # keyword arguments of gymnasium.make (add one with +env.kwargs.<key>=<value>)
+kwargs: null              # keyword arguments of gymnasium.make: env.kwargs={reward_type:dense} or +env.kwargs.reward_type=dense
 imports: []               # modules imported before the registry lookup (packages registering envs on import)
 max_episode_steps: null   # time limit passed to gymnasium.make; null = the id's registered limit
 obs_keys: null            # Dict observations: the entries flattened, in this order; null = all, in the space's order (gymnasium: alphabetical)
