@@ -62,6 +62,11 @@ def set_rng_state(state: dict[str, Any]) -> None:
     torch.set_rng_state(state["torch"])
 
 
+def checkpoint_name(frames: int) -> str:
+    """The folder name of the checkpoint at ``frames``: ``ckpt-<frames, 10 digits>``."""
+    return f"ckpt-{frames:010d}"
+
+
 def save_checkpoint(
     run_dir: str | os.PathLike,
     frames: int,
@@ -75,7 +80,7 @@ def save_checkpoint(
     """
     root = Path(run_dir) / "checkpoints"
     root.mkdir(parents=True, exist_ok=True)
-    name = f"ckpt-{frames:010d}"
+    name = checkpoint_name(frames)
     tmp = root / (name + ".tmp")
     shutil.rmtree(tmp, ignore_errors=True)
     tmp.mkdir()

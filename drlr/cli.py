@@ -23,6 +23,7 @@ from __future__ import annotations
 import argparse
 import logging
 import os
+import signal
 import sys
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -57,7 +58,6 @@ def parse_pairs(
     return values, env_overrides
 
 
-def _env_config(env: str | None, env_overrides: list[str], command: str) -> dict[str, Any]:
 def _option_types() -> dict[str, dict[str, Any]]:
     """The types of each command's ``key=value`` options (:mod:`drlr.config_schema`)."""
     from drlr import config_schema as s
@@ -82,6 +82,7 @@ def _check_options(command: str, opts: dict[str, Any]) -> None:
     validate_options(command, opts, _option_types()[command])
 
 
+def _env_config(env: str | None, env_overrides: list[str], command: str) -> dict[str, Any]:
     from drlr.config import compose
     from drlr.trainer import plain
 
@@ -113,7 +114,6 @@ def _check_resumed_config(args: Sequence[str], allow_code: bool) -> None:
         require_code_allowed(saved, path, allow_code)
 
 
-def cmd_train(args: Sequence[str]) -> int:
 def _open_run(cfg: Any, run_cls: Callable[..., Any]) -> Any:
     """Build the run after checking its run dir; a refused build leaves no new run dir behind."""
     from omegaconf import read_write
@@ -134,6 +134,7 @@ def _open_run(cfg: Any, run_cls: Callable[..., Any]) -> Any:
         raise
 
 
+def cmd_train(args: Sequence[str]) -> int:
     from drlr.config import compose
     from drlr.trainer import TrainingRun
 
@@ -147,6 +148,13 @@ def _open_run(cfg: Any, run_cls: Callable[..., Any]) -> Any:
     run = _open_run(cfg, TrainingRun)
     print(f"drlr: run directory {run.run_dir}", flush=True)
     result = run.train()
+    if result["stopped_by"]:
+        print(
+            f"drlr train: stopped by {result['stopped_by']} at {result['frames']} frames, checkpoint "
+            f"{result['checkpoint']}; continue with: drlr train resume={run.run_dir}",
+            file=sys.stderr,
+        )
+        return 128 + int(getattr(signal.Signals, result["stopped_by"]))
     from drlr.evaluation import format_evaluations
 
     print(f"drlr: finished at {result['frames']} frames; last evaluation:")
@@ -181,6 +189,7 @@ def cmd_eval(args: Sequence[str]) -> int:
         },
         "eval",
     )
+    _check_options("eval", opts)
     if env_overrides:
         raise DrlrError("env.* overrides are not accepted; the checkpoint's env config is used")
     if not opts["checkpoint"]:
@@ -189,7 +198,6 @@ def cmd_eval(args: Sequence[str]) -> int:
         str(opts["checkpoint"]),
         int(opts["episodes"]),
         opts["video"],
-    _check_options("eval", opts)
         opts["policy"],
         opts["seed"],
         allow_code=bool(opts["allow_code"]),
@@ -234,6 +242,7 @@ def cmd_demos(args: Sequence[str]) -> int:
         "expert": None,  # module:callable, a policy function (docs/envs/gym.md)
     }
     opts, env_overrides = parse_pairs(args[1:], allowed, "demos record")
+    _check_options("demos record", opts)
     env_cfg = _env_config(opts["env"], env_overrides, "demos record")
     expert_kwargs = {"noise": float(opts["noise"])}
     if opts["quality"] is not None:
@@ -242,7 +251,6 @@ def cmd_demos(args: Sequence[str]) -> int:
         opts["out"]
         or f"demos/{env_cfg['name']}-{opts['quality'] or 'expert'}-n{opts['n']}-s{opts['seed']}"
     )
-    _check_options("demos record", opts)
     path, episodes = record_demos(
         env_cfg,
         int(opts["n"]),
@@ -268,6 +276,7 @@ def cmd_expert(args: Sequence[str]) -> int:
     allowed = {"env": None, "episodes": 50, "noise": 0.0, "quality": None, "seed": 0, "video": None}
     allowed["expert"] = None  # module:callable, a policy function (docs/envs/gym.md)
     opts, env_overrides = parse_pairs(args, allowed, "expert")
+    _check_options("expert", opts)
     env_cfg = _env_config(opts["env"], env_overrides, "expert")
     kwargs = {"noise": float(opts["noise"]), "seed": int(opts["seed"])}
     if opts["quality"] is not None:
@@ -276,7 +285,6 @@ def cmd_expert(args: Sequence[str]) -> int:
     env = make_env(env_cfg, seed=int(opts["seed"]), render=opts["video"] is not None)
     try:
         metrics, _ = evaluate(
-    _check_options("expert", opts)
             expert,
             env,
             int(opts["episodes"]),
@@ -299,7 +307,9 @@ def cmd_ref(args: Sequence[str]) -> int:
     if not args or args[0] != "train":
         raise DrlrError("use `drlr ref train env=<task> demos=<dataset> [ref=bc|td3bc out=<file>]`")
     allowed = {"env": None, "demos": None, "ref": "bc", "out": None, "seed": 0}
+    allowed["clip_actions"] = False  # clip demo actions into the env's action box
     opts, overrides = parse_pairs(args[1:], allowed, "ref train", passthrough=("env.", "ref."))
+    _check_options("ref train", opts)
     path, summary = train_reference_command(opts, overrides)
     print(f"drlr: reference policy written to {path} ({summary})")
     return 0
@@ -307,9 +317,7 @@ def cmd_ref(args: Sequence[str]) -> int:
 
 def cmd_report(args: Sequence[str]) -> int:
     from drlr.report import report_command
-    allowed["clip_actions"] = False  # clip demo actions into the env's action box
 
-    _check_options("ref train", opts)
     path = report_command(args)
     print(f"drlr: report written to {path} (figures and summary.csv beside it)")
     return 0

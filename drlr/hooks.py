@@ -192,6 +192,14 @@ class EvalCheckpointHook(StatelessHook):
         self.last_eval = self.last_ckpt = self.last_diag = start_frames
         self.last_eval_return: float | None = None
 
+    def state_dict(self) -> dict[str, int]:
+        """The schedule (frames of the last evaluation, checkpoint and diagnostics): a resumed
+        run evaluates, checkpoints and logs at the frames an uninterrupted run would."""
+        return {"eval": self.last_eval, "ckpt": self.last_ckpt, "diag": self.last_diag}
+
+    def load_state_dict(self, state: dict[str, int]) -> None:
+        self.last_eval, self.last_ckpt, self.last_diag = state["eval"], state["ckpt"], state["diag"]
+
     def __call__(self, batch: TensorDictBase) -> dict[str, Any] | None:
         frames = self._trainer.collected_frames
         done = frames >= self._trainer.total_frames

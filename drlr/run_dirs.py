@@ -13,7 +13,6 @@ from __future__ import annotations
 import datetime as dt
 import os
 import shutil
-import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -34,14 +33,14 @@ def _existing_ancestor(path: Path) -> Path:
 
 
 def _writable(folder: Path) -> bool:
-    """Whether a file can be created in ``folder`` (a real probe: permissions, read-only mounts,
-    and root's access on pseudo file systems all answer differently to ``os.access``)."""
+    """Whether a file can be created in ``folder``: its permissions for this user and a
+    read-only mount. Nothing is created to find out, so a refused command leaves even the
+    folder's modification time unchanged."""
     try:
-        probe = tempfile.mkdtemp(prefix=".drlr-write-probe-", dir=folder)
+        read_only = bool(os.statvfs(folder).f_flag & os.ST_RDONLY)
     except OSError:
         return False
-    os.rmdir(probe)
-    return True
+    return not read_only and os.access(folder, os.W_OK | os.X_OK)
 
 
 def check_run_dir(path: str | os.PathLike, resume: bool = False) -> None:

@@ -45,11 +45,12 @@ from drlr.hooks import (
     RoundEndHook,
     to_float,
 )
-from drlr.loggers import make_logger
+from drlr.loggers import drop_scalars_after, make_logger
 from drlr.losses import Algorithm, BuildContext, make_algorithm
 from drlr.reference_eval import log_reference_at_start
 from drlr.run_dirs import check_run_dir
 from drlr.selection import refresh_selector
+from drlr.stop_signals import StopOnSignal
 from drlr.updates import AlgorithmStepper
 
 DEFAULT_REPLAY_CAPACITY = 1_000_000
@@ -237,6 +238,8 @@ class TrainingRun:
         self.collector.set_seed(int(cfg.seed) + done)
         run_id = None if self.resume_state is None else self.resume_state.get("wandb_id")
         exp_name = self.run_dir.name
+        if self.resume_state is not None:
+            drop_scalars_after(self.run_dir, done)
         self.logger = make_logger(
             plain(cfg.logger), self.run_dir, exp_name, run_id=run_id, config=plain(cfg)
         )
@@ -280,6 +283,8 @@ class TrainingRun:
             start_frames=done,
         )
         self.eval_hook.register(self.trainer)
+        self.stop_hook = StopOnSignal(self.save, lambda: getattr(self, "last_checkpoint", None))
+        self.stop_hook.register(self.trainer)
         if cfg.progress:
             ProgressHook(int(cfg.total_frames), done, self.eval_hook).register(self.trainer)
 
@@ -349,6 +354,8 @@ class TrainingRun:
             "config": plain(self.cfg),
             "demo_fingerprint": None if self.demos is None else fingerprint(self.demos),
             "collection": self.collection_log.state_dict(),
+            "schedule": self.eval_hook.state_dict(),
+            "trainer_log": {str(k): int(v) for k, v in self.trainer._last_log.items()},
         }
 
     def save(self, frames: int) -> Path:
@@ -376,6 +383,9 @@ class TrainingRun:
         self.collection_log.load_state_dict(
             state.get("collection", {"episodes": 0, "successes": 0})
         )
+        if "schedule" in state:  # older checkpoints: schedules restart at the resumed frame
+            self.eval_hook.load_state_dict(state["schedule"])
+            self.trainer._last_log.update(state.get("trainer_log", {}))
         load_replay(self.replay, latest_checkpoint(self.run_dir) / "replay")
         set_rng_state(state["rng"])
 
@@ -383,9 +393,11 @@ class TrainingRun:
 
     def train(self) -> dict[str, Any]:
         self.last_eval: dict[str, float] = {}
+        self.stop_hook.install()
         try:
             self.trainer.train()
         finally:
+            self.stop_hook.restore()
             self.collector.shutdown()
             self.logger.shutdown()
             self.eval_env.close()
@@ -394,6 +406,7 @@ class TrainingRun:
             "frames": self.trainer.collected_frames,
             "eval": self.last_eval,
             "checkpoint": str(getattr(self, "last_checkpoint", "")),
+            "stopped_by": self.stop_hook.name,
             "train_episodes": self.collection_log.episodes,
             "train_successes": self.collection_log.successes
             if self.collection_log.has_success

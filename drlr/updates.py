@@ -96,8 +96,8 @@ class AlgorithmStepper(OptimizationStepper):
         """Raise if any loss since the last check was NaN or infinite."""
         if not bool(self._finite):
             raise DrlrError(
-                f"non-finite loss during the update round ending at frame {frames}: training stopped and the "
-                "last checkpoint kept; lower the learning rates, clip gradients (algo.grad_clip) or check rewards"
+                f"non-finite loss during the update round ending at frame {frames}: training stopped "
+                "(checkpoints written before it are unchanged); lower the learning rates, clip gradients (algo.grad_clip) or check rewards"
             )
 
     def state_dict(self) -> dict:

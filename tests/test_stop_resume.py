@@ -1,0 +1,104 @@
+"""SIGTERM / SIGINT stop a run with a checkpoint; a run killed and resumed keeps the schedule of an
+uninterrupted run and logs each step once."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from drlr.sweep import checkpoint_frames
+
+TINY = [
+    "env=pendulum",
+    "algo=sac",
+    "init_random_frames=100",
+    "eval.interval=300",
+    "eval.episodes=1",
+    "checkpoint.interval=200",
+    "log_interval=100",
+    "logger=csv",
+    "progress=false",
+    "algo.batch_size=32",
+    "algo.actor_net.hidden=[32]",
+    "algo.critic_net.hidden=[32]",
+]
+
+
+def _start(args: list[str]) -> subprocess.Popen:
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    cmd = [sys.executable, "-m", "drlr.cli", "train", *args]
+    return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+
+
+def _wait_for(proc: subprocess.Popen, condition, timeout: float = 180) -> None:
+    deadline = time.monotonic() + timeout
+    while not condition():
+        if proc.poll() is not None:
+            out, err = proc.communicate()
+            pytest.fail(f"the run ended early ({proc.returncode}): {err[-2000:]}")
+        if time.monotonic() > deadline:
+            proc.kill()
+            pytest.fail("the run did not get there in time")
+        time.sleep(0.05)
+
+
+def _steps(run_dir: Path, name: str) -> list[int]:
+    path = run_dir / "metrics" / "scalars" / f"{name}.csv"
+    return [int(float(line.split(",")[0])) for line in path.read_text().splitlines() if line]
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT])
+def test_signal_writes_a_checkpoint_and_says_how_to_resume(tmp_path, sig):
+    run_dir = tmp_path / "run"
+    proc = _start(
+        [*TINY, "total_frames=100000", "checkpoint.interval=100000", f"run_dir={run_dir}"]
+    )
+    _wait_for(proc, lambda: (run_dir / "metrics" / "scalars" / "train" / "fps.csv").exists())
+    proc.send_signal(sig)
+    out, err = proc.communicate(timeout=120)
+    lines = err.strip().splitlines()
+    assert proc.returncode == 128 + sig, err
+    assert len(lines) == 1 and f"stopped by {sig.name}" in lines[0], lines
+    assert f"resume={run_dir}" in lines[0]
+    frames = checkpoint_frames(run_dir)
+    assert frames is not None and 0 < frames < 100000
+
+
+def test_killed_and_stopped_run_resumes_on_the_same_schedule(tmp_path):
+    run_dir = tmp_path / "run"
+    total = 1500
+    proc = _start([*TINY, f"total_frames={total}", f"run_dir={run_dir}"])
+    _wait_for(proc, lambda: (checkpoint_frames(run_dir) or 0) >= 400)
+    proc.kill()  # SIGKILL: the rows logged after the checkpoint are collected again on resume
+    proc.wait()
+    killed_at = checkpoint_frames(run_dir)
+
+    proc = _start([f"resume={run_dir}"])
+    _wait_for(proc, lambda: (checkpoint_frames(run_dir) or 0) >= killed_at + 200)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 128 + signal.SIGTERM and "stopped by SIGTERM" in err, err
+    stopped_at = checkpoint_frames(run_dir)
+    assert stopped_at > killed_at
+
+    done = subprocess.run(
+        [sys.executable, "-m", "drlr.cli", "train", f"resume={run_dir}"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert done.returncode == 0, done.stderr
+    assert checkpoint_frames(run_dir) == total
+    # the evaluations fall where an uninterrupted run's do, each once
+    assert _steps(run_dir, "eval/rl/return") == [300, 600, 900, 1200, 1500]
+    for path in (run_dir / "metrics" / "scalars").rglob("*.csv"):
+        steps = _steps(
+            run_dir, str(path.relative_to(run_dir / "metrics" / "scalars").with_suffix(""))
+        )
+        assert steps == sorted(set(steps)), f"{path}: duplicate or unordered steps {steps}"
