@@ -15,10 +15,13 @@ stored as a tensor), so :func:`load_state` opens it with PyTorch's restricted un
 
 from __future__ import annotations
 
+import hashlib
+import json
 import os
 import random
 import re
 import shutil
+import sys
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -31,6 +34,7 @@ from drlr.data import verify_replay
 from drlr.safe_io import is_safe_pt, load_pt
 
 LATEST = "latest"
+MANIFEST = "manifest.json"
 _CKPT_NAME = re.compile(r"^ckpt-\d+$")
 
 
@@ -87,6 +91,7 @@ def save_checkpoint(
     torch.save(state, tmp / "state.pt")
     if write_extra is not None:
         write_extra(tmp)
+    write_manifest(tmp)
     final = root / name
     shutil.rmtree(final, ignore_errors=True)
     os.replace(tmp, final)
@@ -99,26 +104,90 @@ def save_checkpoint(
     return final
 
 
+def write_manifest(folder: Path) -> None:
+    """``manifest.json``: every file of the checkpoint with its size and SHA-256."""
+    files = {
+        str(f.relative_to(folder)): {"size": f.stat().st_size, "sha256": _sha256(f)}
+        for f in sorted(folder.rglob("*"))
+        if f.is_file() and f.name != MANIFEST
+    }
+    (folder / MANIFEST).write_text(json.dumps({"files": files}, indent=1))
+
+
+def _sha256(path: Path) -> str:
+    digest = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def checkpoint_problem(ckpt: Path) -> str | None:
+    """Why ``ckpt`` cannot be used (None: complete). Checked against its manifest when it has one
+    (checkpoints written before manifests existed only need ``state.pt``)."""
+    if not (ckpt / "state.pt").is_file():
+        return "no state.pt"
+    manifest = ckpt / MANIFEST
+    if not manifest.is_file():
+        return None
+    try:
+        files = json.loads(manifest.read_text())["files"]
+    except (ValueError, KeyError, TypeError):
+        return f"{MANIFEST} is unreadable"
+    for name, entry in files.items():
+        f = ckpt / name
+        if not f.is_file():
+            return f"{name} is missing"
+        if f.stat().st_size != entry.get("size") or _sha256(f) != entry.get("sha256"):
+            return f"{name} differs from the manifest (size or SHA-256)"
+    return None
+
+
+def _older_checkpoints(root: Path, newer_than: str | None = None) -> list[Path]:
+    found = sorted(
+        (p for p in root.glob("ckpt-*") if p.is_dir() and _CKPT_NAME.match(p.name)), reverse=True
+    )
+    return [p for p in found if newer_than is None or p.name != newer_than]
+
+
 def latest_checkpoint(path: str | os.PathLike) -> Path:
-    """The newest complete checkpoint of a run dir (or the checkpoint folder itself)."""
+    """The newest complete checkpoint of a run dir (or the checkpoint folder itself, verified).
+
+    ``latest`` names the newest; when it is missing, dangling, incomplete or damaged (a file
+    differs from the manifest), the newest older checkpoint that verifies is used instead, and one
+    line on stderr says so.
+    """
     p = Path(path).expanduser()
     if (p / "state.pt").exists():
+        problem = checkpoint_problem(p)
+        if problem:
+            raise DrlrError(
+                f"{p}: the checkpoint is damaged ({problem}); pass its run dir to use an older one"
+            )
         return p
     root = p / "checkpoints"
     latest = root / LATEST
-    if not latest.exists():
+    if not root.is_dir():
         raise DrlrError(
-            f"{path}: no checkpoint found (expected {latest}); pass a run dir written by `drlr train`"
+            f"{path}: no checkpoint found (no {root}); pass a run dir written by `drlr train`"
         )
-    name = latest.read_text().strip()
-    if not _CKPT_NAME.match(name):
-        raise DrlrError(f"{latest}: names {name[:80]!r}, not a checkpoint folder ckpt-<frames>")
-    ckpt = root / name
-    if not (ckpt / "state.pt").exists():
-        raise DrlrError(
-            f"{ckpt}: the checkpoint is incomplete; remove {latest} to fall back to an older one"
-        )
-    return ckpt
+    name = latest.read_text().strip() if latest.is_file() else None
+    if name is not None and _CKPT_NAME.match(name):
+        problem = checkpoint_problem(root / name)
+        if problem is None:
+            return root / name
+        reason = f"{root / name} is unusable ({problem})"
+    elif name is None:
+        reason = f"{latest} is missing"
+    else:
+        reason = f"{latest} names {name[:80]!r}, not a checkpoint folder"
+    for older in _older_checkpoints(root, name):
+        if checkpoint_problem(older) is None:
+            print(f"drlr: {reason}; using the newest complete checkpoint, {older}", file=sys.stderr)
+            return older
+    raise DrlrError(
+        f"{reason}, and no older complete checkpoint is left in {root}: start a new run"
+    )
 
 
 def load_state(ckpt: Path) -> dict[str, Any]:

@@ -147,7 +147,8 @@ class TrainingRun:
 
     def __init__(self, cfg: DictConfig, resume: str | Path | None = None) -> None:
         self.cfg = cfg
-        self.resume_state = load_state(latest_checkpoint(resume)) if resume else None
+        self.resume_ckpt = latest_checkpoint(resume) if resume else None
+        self.resume_state = load_state(self.resume_ckpt) if resume else None
         torch.set_num_threads(int(cfg.get("threads", 1)))
         seed_everything(int(cfg.seed))
         self.eval_env = make_env(
@@ -386,7 +387,7 @@ class TrainingRun:
         if "schedule" in state:  # older checkpoints: schedules restart at the resumed frame
             self.eval_hook.load_state_dict(state["schedule"])
             self.trainer._last_log.update(state.get("trainer_log", {}))
-        load_replay(self.replay, latest_checkpoint(self.run_dir) / "replay")
+        load_replay(self.replay, self.resume_ckpt / "replay")
         set_rng_state(state["rng"])
 
     # ------------------------------------------------------------------------------------ run

@@ -76,14 +76,58 @@ def test_checkpoints_with_numpy_rng_state_still_load(tmp_path):
     assert np.array_equal(np.random.standard_normal(4), a)
 
 
-def test_latest_must_name_a_checkpoint_folder(tmp_path):
+def test_latest_must_name_a_checkpoint_folder(tmp_path, capsys):
     save_checkpoint(tmp_path / "other", 1, _state(1))
     save_checkpoint(tmp_path / "run", 1, _state(1))
     (tmp_path / "run" / "checkpoints" / "latest").write_text(
         "../../other/checkpoints/ckpt-0000000001"
     )
-    with pytest.raises(DrlrError, match="not a checkpoint folder"):
-        latest_checkpoint(tmp_path / "run")
+    # never follows the pointer out of the run: the run's own newest checkpoint, and one line why
+    assert (
+        latest_checkpoint(tmp_path / "run") == tmp_path / "run" / "checkpoints" / "ckpt-0000000001"
+    )
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "not a checkpoint folder" in err[0]
+
+
+def _replay_like(folder):
+    (folder / "extra").mkdir()
+    (folder / "extra" / "rows.bin").write_bytes(bytes(range(200)))
+
+
+@pytest.mark.parametrize(
+    "damage", ["truncate a file", "delete a file", "dangling latest", "no state.pt"]
+)
+def test_resume_falls_back_to_the_newest_complete_checkpoint(tmp_path, capsys, damage):
+    for frames in (100, 200):
+        save_checkpoint(tmp_path, frames, _state(frames), _replay_like, keep=2)
+    newest = tmp_path / "checkpoints" / "ckpt-0000000200"
+    manifest = (newest / "manifest.json").read_text()
+    assert "extra/rows.bin" in manifest and "state.pt" in manifest
+    if damage == "truncate a file":
+        (newest / "extra" / "rows.bin").write_bytes(bytes(range(100)))
+    elif damage == "delete a file":
+        (newest / "extra" / "rows.bin").unlink()
+    elif damage == "dangling latest":
+        (tmp_path / "checkpoints" / "latest").write_text("ckpt-0000000300")
+    else:
+        (newest / "state.pt").unlink()
+    expected = 200 if damage == "dangling latest" else 100  # the newest folder that verifies
+    assert load_state(latest_checkpoint(tmp_path))["frames"] == expected
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "using the newest complete checkpoint" in err[0]
+    assert err[0].endswith(f"ckpt-{expected:010d}")
+
+
+def test_no_complete_checkpoint_left_is_one_clear_error(tmp_path):
+    ckpt = save_checkpoint(tmp_path, 100, _state(100), _replay_like)
+    (ckpt / "extra" / "rows.bin").write_bytes(b"x")
+    with pytest.raises(
+        DrlrError, match="rows.bin differs from the manifest.*no older complete checkpoint"
+    ):
+        latest_checkpoint(tmp_path)
+    with pytest.raises(DrlrError, match="damaged"):  # the checkpoint folder itself, named directly
+        latest_checkpoint(ckpt)
 
 
 def test_convert_rewrites_a_trusted_run_so_it_opens_safely(tmp_path, capsys):
