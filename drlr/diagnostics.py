@@ -23,6 +23,12 @@ Every metric drlr logs, one line each (the README glossary is built from this li
   demo states (ridge-regularised covariance).
 - ``q_return_bias``: mean over evaluation steps of Q(s_t, a_t) minus the discounted Monte-Carlo
   return from t (positive = overestimation).
+- ``loss_bc``: Q-filtered behaviour-cloning term of the actor (``bc_weight`` > 0 only; Nair et al.
+  2018): bc_weight times the batch mean of ||pi(s) - a*(s)||^2 on the rows whose filter is on.
+- ``bc_filtered``: fraction of the batch rows where Q'(s, a*(s)) > Q'(s, pi(s)), i.e. the rows the
+  ``loss_bc`` term trains on (a* = mu(s), or the demo action on demo rows).
+- ``gap``: ``eval/gap/<metric>``, the hybrid policy's evaluation return or success minus the RL
+  policy's alone (methods with a reference policy), at each evaluation.
 """
 
 from __future__ import annotations

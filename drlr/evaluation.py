@@ -7,15 +7,13 @@ metrics (``env.task_metrics``, e.g. ``fill_rate``) are averaged over episode end
 written as mp4 (imageio + ffmpeg) from the env's ``render()``. :func:`evaluate_policies` is the
 protocol every method shares: the RL policy alone (``rl``, what is deployed) and, for methods with
 a reference policy, the action selector (``hybrid``), from the same initial states;
-:func:`evaluation_gaps` is the hybrid-minus-rl gap logged as ``eval/gap/<metric>`` and
-:func:`frames_to_threshold` the first evaluation at which a curve reaches a level (e.g. pi's
-success reaching 0.8).
+:func:`evaluation_gaps` is the hybrid-minus-rl gap logged as ``eval/gap/<metric>``.
 """
 
 from __future__ import annotations
 
 import os
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -159,20 +157,6 @@ def evaluation_gaps(
     return {
         f"eval/gap/{k}": float(hybrid[k]) - float(rl[k]) for k in keys if k in rl and k in hybrid
     }
-
-
-def frames_to_threshold(
-    frames: Sequence[float], values: Sequence[float], threshold: float = 0.8
-) -> float | None:
-    """The first frame count at which ``values`` (one per evaluation) reach ``threshold``, else None.
-
-    With ``eval/rl/success`` and 0.8: the frames until pi alone first succeeds on
-    80 % of the evaluation episodes.
-    """
-    for frame, value in zip(frames, values, strict=True):
-        if value >= threshold:
-            return float(frame)
-    return None
 
 
 def format_evaluations(metrics: Mapping[str, Any], prefix: str = "eval/") -> list[str]:

@@ -20,7 +20,7 @@ from torchrl.objectives.sac import compute_rsample_log_prob
 
 from drlr import DrlrError
 from drlr.data import DemoStorage, MixedSampler, as_transitions, make_online_replay, transitions
-from drlr.evaluation import evaluation_gaps, frames_to_threshold
+from drlr.evaluation import evaluation_gaps
 from drlr.losses import BuildContext, DRLRLoss, IBRLLoss, make_algorithm
 from drlr.nets import NetConfig, make_deterministic_actor, make_sac_actor
 from drlr.updates import AlgorithmStepper
@@ -304,9 +304,3 @@ def test_eval_gap_is_hybrid_minus_rl():
     assert evaluation_gaps({"rl": {"return": 1.0}, "hybrid": {"return": 0.0}}) == {
         "eval/gap/return": -1.0
     }
-
-
-def test_frames_to_threshold():
-    assert frames_to_threshold([1000, 2000, 3000], [0.2, 0.8, 1.0]) == 2000.0
-    assert frames_to_threshold([1000, 2000], [0.2, 0.7]) is None
-    assert frames_to_threshold([5, 6], [0.5, 0.6], threshold=0.5) == 5.0
