@@ -162,7 +162,9 @@ def cmd_train(args: Sequence[str]) -> int:
         print("  none (eval.interval=0)")
     for line in format_evaluations(result["eval"]):
         name = line.split(":", 1)[0]
-        what = "the RL policy alone" if name == "rl" else "the action selector (pi or mu)"
+        what = {"rl": "the RL policy alone", "gap": "hybrid minus rl"}.get(
+            name, "the action selector (pi or mu)"
+        )
         print(f"  {line}   <- {what}")
     if result["train_episodes"] and result["train_successes"] is not None:
         print(
