@@ -92,6 +92,8 @@ def test_a_task_registered_on_import_trains_and_evaluates_through_the_cli(
     # drlr eval of a run whose config imports a module needs allow_code=true (docs/security.md)
     rc = main(["eval", f"checkpoint={run}", "episodes=1"])
     one_error_line(capsys, rc, f"env.imports=[{MODULE}]", "allow_code=true")
+    rc = main(["train", f"resume={run}", "total_frames=400"])
+    one_error_line(capsys, rc, str(run / "config.yaml"), f"env.imports=[{MODULE}]")
     # a fresh process (the module not imported) rebuilds the env from the run's config alone
     env = {**os.environ, "PYTHONPATH": str(TESTS), "WANDB_MODE": "offline"}
     res = subprocess.run(
