@@ -132,6 +132,15 @@ def _open_run(cfg: Any, run_cls: Callable[..., Any]) -> Any:
     except DrlrError:
         remove_if_created(path, existed)
         raise
+    except OSError as exc:  # a write refused where the checks could not tell (e.g. root on sysfs)
+        inside = exc.filename and os.path.abspath(exc.filename).startswith(os.path.abspath(path))
+        if not inside:
+            raise
+        remove_if_created(path, existed)
+        key = "resume" if resume else "run_dir"
+        raise DrlrError(
+            f"{key}={path}: cannot write {exc.filename} ({exc.strerror}): choose a writable {key}"
+        ) from None
 
 
 def cmd_train(args: Sequence[str]) -> int:

@@ -128,7 +128,7 @@ def _flags(source: str, field: str, value: np.ndarray, offset: str = "row") -> N
     bad = np.flatnonzero(~np.isin(flat, (0, 1)))
     if bad.size:
         raise DrlrError(
-            f"{source}: field '{field}' must hold 0/1 (or true/false), {offset} {int(bad[0])} holds {flat[bad[0]]!r}"
+            f"{source}: field '{field}' must hold 0/1 (or true/false), {offset} {int(bad[0])} holds {flat[bad[0]].item()!r}"
         )
 
 
