@@ -408,6 +408,9 @@ def _quiet_libraries() -> None:
     os.environ.setdefault("WANDB_SILENT", "true")
     os.environ.setdefault("MUJOCO_GL", "egl")
     os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
+    # multiprocessing's resource tracker (a process of its own) warns about the collector's
+    # semaphores when a run stops after a dead worker; it still cleans them up.
+    os.environ.setdefault("PYTHONWARNINGS", "ignore:resource_tracker:UserWarning")
     import torchrl  # noqa: F401  (configures its logger on import; quiet it afterwards)
 
     logging.getLogger("torchrl").setLevel(logging.WARNING)

@@ -7,6 +7,7 @@ import os
 import signal
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -31,17 +32,27 @@ TINY = [
 
 
 def _start(args: list[str]) -> subprocess.Popen:
+    """``drlr train`` in a subprocess; its stderr goes to a file (a pipe would stay open in
+    processes the run leaves behind, such as multiprocessing's resource tracker)."""
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
     cmd = [sys.executable, "-m", "drlr.cli", "train", *args]
-    return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    err = tempfile.NamedTemporaryFile("w+", suffix=".stderr", delete=False)
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=err, text=True, env=env)
+    proc.stderr_path = Path(err.name)
+    return proc
+
+
+def _finish(proc: subprocess.Popen, timeout: float = 120) -> str:
+    """Wait for the run to end; its stderr."""
+    proc.wait(timeout=timeout)
+    return proc.stderr_path.read_text()
 
 
 def _wait_for(proc: subprocess.Popen, condition, timeout: float = 180) -> None:
     deadline = time.monotonic() + timeout
     while not condition():
         if proc.poll() is not None:
-            out, err = proc.communicate()
-            pytest.fail(f"the run ended early ({proc.returncode}): {err[-2000:]}")
+            pytest.fail(f"the run ended early ({proc.returncode}): {_finish(proc)[-2000:]}")
         if time.monotonic() > deadline:
             proc.kill()
             pytest.fail("the run did not get there in time")
@@ -61,7 +72,7 @@ def test_signal_writes_a_checkpoint_and_says_how_to_resume(tmp_path, sig):
     )
     _wait_for(proc, lambda: (run_dir / "metrics" / "scalars" / "train" / "fps.csv").exists())
     proc.send_signal(sig)
-    out, err = proc.communicate(timeout=120)
+    err = _finish(proc)
     lines = err.strip().splitlines()
     assert proc.returncode == 128 + sig, err
     assert len(lines) == 1 and f"stopped by {sig.name}" in lines[0], lines
@@ -82,7 +93,7 @@ def test_killed_and_stopped_run_resumes_on_the_same_schedule(tmp_path):
     proc = _start([f"resume={run_dir}"])
     _wait_for(proc, lambda: (checkpoint_frames(run_dir) or 0) >= killed_at + 200)
     proc.send_signal(signal.SIGTERM)
-    _, err = proc.communicate(timeout=120)
+    err = _finish(proc)
     assert proc.returncode == 128 + signal.SIGTERM and "stopped by SIGTERM" in err, err
     stopped_at = checkpoint_frames(run_dir)
     assert stopped_at > killed_at
@@ -102,3 +113,42 @@ def test_killed_and_stopped_run_resumes_on_the_same_schedule(tmp_path):
             run_dir, str(path.relative_to(run_dir / "metrics" / "scalars").with_suffix(""))
         )
         assert steps == sorted(set(steps)), f"{path}: duplicate or unordered steps {steps}"
+
+
+def _spawned_workers(pid: int) -> list[int]:
+    """The collector worker processes (multiprocessing spawn children) of ``pid``."""
+    out = []
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            ppid = int((entry / "stat").read_text().rsplit(")", 1)[1].split()[1])
+            cmdline = (entry / "cmdline").read_bytes()
+        except (OSError, IndexError, ValueError):
+            continue
+        if ppid == pid and b"spawn_main" in cmdline:
+            out.append(int(entry.name))
+    return out
+
+
+def test_a_dead_collector_worker_stops_the_run_with_a_checkpoint(tmp_path):
+    run_dir = tmp_path / "run"
+    args = [
+        *TINY,
+        "collector=multisync",
+        "collector.num_workers=2",
+        "collector.frames_per_batch=20",
+    ]
+    proc = _start(
+        [*args, "total_frames=100000", "checkpoint.interval=100000", f"run_dir={run_dir}"]
+    )
+    _wait_for(proc, lambda: (run_dir / "metrics" / "scalars" / "train" / "fps.csv").exists())
+    workers = _spawned_workers(proc.pid)
+    assert len(workers) == 2, workers
+    os.kill(workers[1], signal.SIGKILL)
+    err = _finish(proc)
+    lines = err.strip().splitlines()
+    assert proc.returncode == 2 and len(lines) == 1, err[-3000:]
+    assert "collector worker" in lines[0] and "died" in lines[0] and f"resume={run_dir}" in lines[0]
+    frames = checkpoint_frames(run_dir)
+    assert frames is not None and frames > 0
