@@ -106,8 +106,12 @@ def cell_name(values: Sequence[str]) -> str:
     return "-".join(_UNSAFE.sub("_", v).strip("_") or "_" for v in values)
 
 
-def parse_grid(args: Sequence[str]) -> Grid:
-    """Expand Hydra sweep overrides into cells (cartesian product, command order)."""
+def parse_grid(args: Sequence[str], axis_keys: Sequence[str] = ()) -> Grid:
+    """Expand Hydra sweep overrides into cells (cartesian product, command order).
+
+    A single value of a key in ``axis_keys`` (the swept keys of the sweep already recorded in the
+    sweep dir) is an axis of one value, so that ``algo=ibrl`` adds cells to a sweep over
+    ``algo=drlr,sac`` instead of counting as a common override."""
     from hydra.core.override_parser.overrides_parser import OverridesParser
     from hydra.errors import HydraException
 
@@ -126,6 +130,9 @@ def parse_grid(args: Sequence[str]) -> Grid:
         if override.is_sweep_override():
             swept.append(key)
             axes.append([(key, v) for v in override.sweep_string_iterator()])
+        elif key in axis_keys:
+            swept.append(key)
+            axes.append([(key, override.input_line.split("=", 1)[1])])
         else:
             common.append(override.input_line)
     if not axes:
@@ -151,6 +158,12 @@ def default_sweep_dir(grid: Grid) -> Path:
 
 
 # ----------------------------------------------------------------------------- the sweep record
+
+
+def recorded_axes(record: dict[str, Any]) -> list[str]:
+    """The swept keys of a recorded sweep (from its first cell's overrides)."""
+    cells = record.get("cells") or [{}]
+    return [o.split("=", 1)[0].lstrip("+~") for o in cells[0].get("overrides", [])]
 
 
 def write_record(sweep_dir: Path, grid: Grid, command: Sequence[str]) -> None:
@@ -383,6 +396,9 @@ def run_sweep(args: Sequence[str], command: Sequence[str] = ()) -> int:
     """``drlr train -m``: expand, record, and train every incomplete cell. Exit 0 when all cells
     are complete, 1 when some failed or run elsewhere."""
     grid = parse_grid(args)
+    recorded = Path(grid.options["sweep.dir"] or default_sweep_dir(grid)) / SWEEP_FILE
+    if recorded.is_file():
+        grid = parse_grid(args, recorded_axes(yaml.safe_load(recorded.read_text()) or {}))
     opts = grid.options
     if opts["sweep.launcher"] not in ("local", "ray"):
         raise DrlrError(f"hydra/launcher={opts['sweep.launcher']}: choose local or ray")

@@ -128,3 +128,47 @@ def test_killed_sweep_resumes_without_redoing_the_finished_cell(tmp_path):
         if line
     ]
     assert steps[-1] >= 300
+
+
+def test_a_single_value_of_a_recorded_axis_adds_cells_to_the_sweep(tmp_path):
+    sweep_dir = tmp_path / "sweep"
+    assert (
+        main(
+            [
+                "train",
+                "-m",
+                "algo=sac,td3",
+                "seed=1,2",
+                "total_frames=300",
+                f"sweep.dir={sweep_dir}",
+                "sweep.plan_only=true",
+            ]
+        )
+        == 0
+    )
+    assert (
+        main(
+            [
+                "train",
+                "-m",
+                "algo=drlr",
+                "seed=1,2",
+                "total_frames=300",
+                f"sweep.dir={sweep_dir}",
+                "sweep.plan_only=true",
+            ]
+        )
+        == 0
+    )
+    record = yaml.safe_load((sweep_dir / "sweep.yaml").read_text())
+    assert record["common"] == ["total_frames=300"]
+    assert [c["name"] for c in record["cells"]] == [
+        "sac-1",
+        "sac-2",
+        "td3-1",
+        "td3-2",
+        "drlr-1",
+        "drlr-2",
+    ]
+    grid = parse_grid(["algo=drlr", "seed=3"], axis_keys=["algo", "seed"])
+    assert grid.common == [] and [c.name for c in grid.cells] == ["drlr-3"]
