@@ -48,7 +48,7 @@ PAPER_NAMES = {
     "ibrl": "IBRL_TD3",
     "drlr_td3": "Ours_TD3",
     "ibrl_sac": "IBRL_SAC",
-    "drlr": "Ours_SAC (DRLR)",
+    "drlr": "Ours_SAC",
 }
 DEFAULTS: dict[str, Any] = {"out": None, "threshold": 0.8, "export": False}
 
@@ -138,9 +138,22 @@ def improvement_table(groups: dict[str, dict[str, list[Run]]]) -> list[str]:
     return lines
 
 
-def estimated_fps(runs: Sequence[Run], task: str, method: str) -> float | None:
-    """Median of the runs' last ``train/fps`` (same task and method, else same method)."""
-    for same in (lambda r: r.task == task and r.method == method, lambda r: r.method == method):
+def update_cost(algo: dict[str, Any]) -> tuple[Any, Any]:
+    """What a frame's updates cost: (UTD, critics); methods alike in both train alike fast."""
+    return algo.get("utd"), algo.get("num_qvalue_nets")
+
+
+def estimated_fps(runs: Sequence[Run], pending: Pending) -> float | None:
+    """Median of the runs' last ``train/fps``: same task and method, else same method, else the
+    same task and update cost (UTD and number of critics)."""
+    rules = (
+        lambda r: r.task == pending.task and r.method == pending.method,
+        lambda r: r.method == pending.method,
+        lambda r: (
+            r.task == pending.task and update_cost(r.config.get("algo") or {}) == pending.cost
+        ),
+    )
+    for same in rules:
         values = [v for r in runs if same(r) and (v := r.last("train/fps"))]
         if values:
             return float(np.median(values))
@@ -151,12 +164,12 @@ def pending_table(pending: Sequence[Pending], runs: Sequence[Run]) -> list[str]:
     if not pending:
         return ["None: every cell of the sweeps read is complete."]
     lines = [
-        "| task | method | seed | frames left | estimated cost (core-hours, from measured train/fps) |",
+        "| task | method | seed | frames left | estimated cost (core-hours, from the train/fps measured by this report's runs) |",
         "|---|---|---|---|---|",
     ]
     total, unknown = 0.0, 0
     for p in sorted(pending, key=lambda p: (p.task, p.method, p.seed)):
-        fps = estimated_fps(runs, p.task, p.method)
+        fps = estimated_fps(runs, p)
         hours = None if fps is None else p.frames_left / fps / 3600
         total += hours or 0.0
         unknown += hours is None

@@ -65,6 +65,7 @@ class Pending:
     seed: int
     frames_left: int
     source: str
+    cost: tuple[Any, Any] = (None, None)  # (UTD, critics) of its algo: see drlr.report.update_cost
 
 
 def task_label(env: dict[str, Any]) -> str:
@@ -151,6 +152,7 @@ def _pending_cell(common: list[str], cell: dict[str, Any], run_dir: Path) -> Pen
         seed=int(cfg.seed),
         frames_left=int(cfg.total_frames) - done,
         source=str(run_dir),
+        cost=(cfg.algo.get("utd"), cfg.algo.get("num_qvalue_nets")),
     )
 
 

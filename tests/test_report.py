@@ -15,6 +15,7 @@ from drlr.report_data import load_runs
 from drlr.report_stats import estimate, first_reaching, probability_of_improvement
 
 STEPS = [1000, 2000, 3000, 4000]
+COSTS = {"drlr": {"utd": 1, "num_qvalue_nets": 2}, "ibrl": {"utd": 5, "num_qvalue_nets": 5}}
 
 
 def make_run(
@@ -33,7 +34,7 @@ def make_run(
         "seed": seed,
         "total_frames": STEPS[-1],
         "env": {"name": "bucket_loading", "reward": "sparse"},
-        "algo": {"name": algo},
+        "algo": {"name": algo, **COSTS[algo]},
         "eval": {"interval": 1000, "episodes": 5},
     }
     scalars = {
@@ -77,6 +78,7 @@ def study(tmp_path: Path) -> Path:
         make_run(sweep, f"ibrl-{seed}", "ibrl", seed, ret, [0.0] * 4, hybrid_return=40.0, fps=5.0)
         cells.append({"name": f"ibrl-{seed}", "overrides": ["algo=ibrl", f"seed={seed}"]})
     cells.append({"name": "drlr-14", "overrides": ["algo=drlr", "seed=14"]})
+    cells.append({"name": "drlr_td3-10", "overrides": ["algo=drlr_td3", "seed=10"]})
     record = {"common": ["env=bucket_loading", "total_frames=4000"], "cells": cells}
     (sweep / "sweep.yaml").write_text(yaml.safe_dump(record))
     return sweep
@@ -110,7 +112,7 @@ def test_report_tables_figures_and_pending_cells(study: Path, tmp_path: Path):
         for line in text.splitlines()
         if "| bucket_loading (sparse) |" in line
     }
-    drlr_row = next(line for line in text.splitlines() if "| drlr (Ours_SAC (DRLR)) | 4 |" in line)
+    drlr_row = next(line for line in text.splitlines() if "| drlr (Ours_SAC) | 4 |" in line)
     assert "| 0.5 [0, 1] | 0.5 [0, 1] | 50 [50, 50] |" in drlr_row and drlr_row.endswith("| 81.8 |")
     ibrl_row = next(line for line in text.splitlines() if "| ibrl (IBRL_TD3) | 5 |" in line)
     assert "| 21.2 [" in ibrl_row and "| 2 [" in ibrl_row and ibrl_row.endswith("| 71.7 |")
@@ -119,6 +121,8 @@ def test_report_tables_figures_and_pending_cells(study: Path, tmp_path: Path):
     assert "| bucket_loading (sparse) | drlr vs ibrl | rl | 0.20 [" in text
     # the pending cell: 4,000 frames at the drlr runs' 20 frames/s = 200 s = 0.06 core-hours
     assert "| bucket_loading (sparse) | drlr | 14 | 4,000 | 0.06 (20.0 frames/s) |" in text
+    # no drlr_td3 run yet: the runs with its update cost (UTD 5, 5 critics: ibrl) give 5 frames/s
+    assert "| bucket_loading (sparse) | drlr_td3 | 10 | 4,000 | 0.22 (5.0 frames/s) |" in text
     for name in (
         "curves-bucket_loading_sparse.png",
         "sample_efficiency.png",
