@@ -335,39 +335,51 @@ class LocalLauncher:
         return results
 
     def _run_cell(self, cell: Cell) -> CellResult:
-        lock = CellLock(self.sweep_dir, cell.name)
-        if not lock.acquire():
-            return CellResult(cell, "skipped", message="running in another process")
         core = self.free.get()
-        start = time.monotonic()
         try:
-            run_dir = self.sweep_dir / cell.name
-            state = cell_state(run_dir)
-            if state == "complete":
-                return CellResult(cell, "complete", message="already complete")
-            if state == "fresh" and run_dir.exists():
-                shutil.rmtree(run_dir)  # killed before its first checkpoint: nothing to keep
-            env = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
-            log = self.sweep_dir / "logs" / f"{cell.name}.log"
-            with open(log, "a") as out:
-                out.write(f"--- {dt.datetime.now():%Y-%m-%d %H:%M:%S} {state} on core {core}\n")
-                out.flush()
-                proc = subprocess.run(
-                    cell_command(self.sweep_dir, cell, self.grid, state),
-                    stdout=out,
-                    stderr=subprocess.STDOUT,
-                    env=env,
-                    preexec_fn=_child_setup(core),
-                )
-            seconds = time.monotonic() - start
-            if proc.returncode == 0 and cell_state(run_dir) == "complete":
-                return CellResult(cell, "complete", seconds, f"{state} -> complete")
-            return CellResult(
-                cell, "failed", seconds, f"exit {proc.returncode}: {_last_error(log)}; log: {log}"
-            )
+            return run_cell(self.sweep_dir, self.grid, cell, f"core {core}", _child_setup(core))
         finally:
             self.free.put(core)
-            lock.release()
+
+
+def run_cell(
+    sweep_dir: Path, grid: Grid, cell: Cell, where: str, preexec_fn: Any = None
+) -> CellResult:
+    """One cell as a ``drlr train`` subprocess under its lock: skipped when another process holds
+    it, nothing done when complete, restarted from scratch when it has no checkpoint, else
+    resumed; its output appended to ``<sweep dir>/logs/<cell>.log``."""
+    lock = CellLock(sweep_dir, cell.name)
+    if not lock.acquire():
+        return CellResult(cell, "skipped", message="running in another process")
+    start = time.monotonic()
+    try:
+        run_dir = sweep_dir / cell.name
+        state = cell_state(run_dir)
+        if state == "complete":
+            return CellResult(cell, "complete", message="already complete")
+        if state == "fresh" and run_dir.exists():
+            shutil.rmtree(run_dir)  # killed before its first checkpoint: nothing to keep
+        env = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+        log = sweep_dir / "logs" / f"{cell.name}.log"
+        log.parent.mkdir(parents=True, exist_ok=True)
+        with open(log, "a") as out:
+            out.write(f"--- {dt.datetime.now():%Y-%m-%d %H:%M:%S} {state} on {where}\n")
+            out.flush()
+            proc = subprocess.run(
+                cell_command(sweep_dir, cell, grid, state),
+                stdout=out,
+                stderr=subprocess.STDOUT,
+                env=env,
+                preexec_fn=preexec_fn,
+            )
+        seconds = time.monotonic() - start
+        if proc.returncode == 0 and cell_state(run_dir) == "complete":
+            return CellResult(cell, "complete", seconds, f"{state} -> complete")
+        return CellResult(
+            cell, "failed", seconds, f"exit {proc.returncode}: {_last_error(log)}; log: {log}"
+        )
+    finally:
+        lock.release()
 
 
 def _last_error(log: Path) -> str:

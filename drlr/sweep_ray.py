@@ -16,54 +16,21 @@ hydra-ray-launcher 1.2.2 pins ``cloudpickle<3``.
 
 from __future__ import annotations
 
-import datetime as dt
 import os
-import shutil
-import subprocess
-import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 from drlr import DrlrError
-from drlr.sweep import CellLock, CellResult, _last_error, cell_command, cell_state
+from drlr.sweep import CellResult
+from drlr.sweep import run_cell as run_local_cell
 
 INSTALL_HINT = "pip install 'drlr[ray]'"
 
 
 def run_cell(sweep_dir: Path, grid: Any, cell: Any) -> CellResult:
     """One cell as ``drlr train`` in a subprocess (in a Ray task: Ray reserves its CPU)."""
-    lock = CellLock(sweep_dir, cell.name)
-    if not lock.acquire():
-        return CellResult(cell, "skipped", message="running in another process")
-    start = time.monotonic()
-    try:
-        run_dir = sweep_dir / cell.name
-        state = cell_state(run_dir)
-        if state == "complete":
-            return CellResult(cell, "complete", message="already complete")
-        if state == "fresh" and run_dir.exists():
-            shutil.rmtree(run_dir)  # killed before its first checkpoint: nothing to keep
-        env = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
-        log = sweep_dir / "logs" / f"{cell.name}.log"
-        log.parent.mkdir(parents=True, exist_ok=True)
-        with open(log, "a") as out:
-            out.write(f"--- {dt.datetime.now():%Y-%m-%d %H:%M:%S} {state} on ray {os.uname()[1]}\n")
-            out.flush()
-            proc = subprocess.run(
-                cell_command(sweep_dir, cell, grid, state),
-                stdout=out,
-                stderr=subprocess.STDOUT,
-                env=env,
-            )
-        seconds = time.monotonic() - start
-        if proc.returncode == 0 and cell_state(run_dir) == "complete":
-            return CellResult(cell, "complete", seconds, f"{state} -> complete on ray")
-        return CellResult(
-            cell, "failed", seconds, f"exit {proc.returncode}: {_last_error(log)}; log: {log}"
-        )
-    finally:
-        lock.release()
+    return run_local_cell(sweep_dir, grid, cell, f"ray {os.uname()[1]}")
 
 
 class RayLauncher:

@@ -19,6 +19,7 @@ import numpy as np
 import pytest
 import torch
 from conftest import FAST
+from pendulum_demos import write_pendulum_demos
 from tensordict import TensorDict
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
@@ -69,22 +70,6 @@ print(json.dumps({"names": names, "modules": mods}))
 """
 
 
-def _demos(path: Path) -> Path:
-    env = make_env({"name": "Pendulum-v1", "max_episode_steps": 20}, seed=3)
-    torch.manual_seed(0)
-    ep = env.rollout(60, break_when_any_done=False)
-    env.close()
-    np.savez(
-        path,
-        observations=ep["observation"].numpy(),
-        actions=ep["action"].numpy(),
-        rewards=ep["next", "reward"].reshape(-1).numpy(),
-        terminations=ep["next", "terminated"].reshape(-1).numpy(),
-        truncations=ep["next", "truncated"].reshape(-1).numpy(),
-    )
-    return path
-
-
 def _train(root: Path, name: str, *overrides: str) -> Path:
     run_dir = root / name
     cfg = compose([*TRAIN, *overrides, f"demos.path={root / 'demos.npz'}", f"run_dir={run_dir}"])
@@ -96,7 +81,7 @@ def _train(root: Path, name: str, *overrides: str) -> Path:
 def runs(tmp_path_factory):
     """Tiny DRLR, IBRL (twin critics: a deterministic target) and SAC runs on Pendulum."""
     root = tmp_path_factory.mktemp("export")
-    _demos(root / "demos.npz")
+    write_pendulum_demos(root / "demos.npz")
     return {
         "drlr": _train(root, "drlr", "algo=drlr", *SMALL_DEMO_BATCHES),
         "ibrl": _train(root, "ibrl", "algo=ibrl", "algo.num_qvalue_nets=2", *SMALL_DEMO_BATCHES),

@@ -8,13 +8,12 @@ weights shipped are the updated ones). A worker whose weights were not shipped i
 
 from __future__ import annotations
 
-import numpy as np
 import pytest
 import torch
 from conftest import FAST
+from pendulum_demos import write_pendulum_demos
 
 from drlr.config import compose
-from drlr.envs import make_env
 from drlr.trainer import TrainingRun
 
 ray = pytest.importorskip("ray", reason="pip install 'drlr[ray]'")
@@ -47,26 +46,10 @@ def local_cluster():
     ray.shutdown()
 
 
-def _demos(path):
-    env = make_env({"name": "Pendulum-v1", "max_episode_steps": 20}, seed=3)
-    torch.manual_seed(0)
-    ep = env.rollout(60, break_when_any_done=False)
-    env.close()
-    np.savez(
-        path,
-        observations=ep["observation"].numpy(),
-        actions=ep["action"].numpy(),
-        rewards=ep["next", "reward"].reshape(-1).numpy(),
-        terminations=ep["next", "terminated"].reshape(-1).numpy(),
-        truncations=ep["next", "truncated"].reshape(-1).numpy(),
-    )
-    return path
-
-
 def test_ray_workers_act_with_the_updated_selector(local_cluster, tmp_path):
     from drlr.collectors.ray import policy_hash
 
-    demos = _demos(tmp_path / "demos.npz")
+    demos = write_pendulum_demos(tmp_path / "demos.npz")
     run = TrainingRun(compose([*TRAIN, f"demos.path={demos}", f"run_dir={tmp_path / 'run'}"]))
     result = run.train()
     assert result["frames"] == 200

@@ -18,6 +18,7 @@ import pytest
 import torch
 from conftest import FAST, run_cli
 from omegaconf import OmegaConf
+from pendulum_demos import write_pendulum_demos
 
 from drlr.cli import main
 from drlr.config import compose
@@ -59,22 +60,6 @@ class Touch:
         return (pathlib.Path.touch, (self.marker,))
 
 
-def _demos(path: pathlib.Path) -> pathlib.Path:
-    env = make_env({"name": "Pendulum-v1", "max_episode_steps": 20}, seed=3)
-    torch.manual_seed(0)
-    ep = env.rollout(60, break_when_any_done=False)
-    env.close()
-    np.savez(
-        path,
-        observations=ep["observation"].numpy(),
-        actions=ep["action"].numpy(),
-        rewards=ep["next", "reward"].reshape(-1).numpy(),
-        terminations=ep["next", "terminated"].reshape(-1).numpy(),
-        truncations=ep["next", "truncated"].reshape(-1).numpy(),
-    )
-    return path
-
-
 def _tensors(tree, prefix=""):
     """Every tensor of a nested state dict, by path."""
     if isinstance(tree, torch.Tensor):
@@ -92,7 +77,7 @@ def _tensors(tree, prefix=""):
 def trained(tmp_path_factory):
     """(run dir, the live tensors at its last checkpoint) of a 200-frame DRLR run."""
     root = tmp_path_factory.mktemp("security")
-    demos = _demos(root / "demos.npz")
+    demos = write_pendulum_demos(root / "demos.npz")
     run = TrainingRun(
         compose([*TRAIN, f"demos.path={demos}", f"run_dir={root / 'run'}", "total_frames=200"])
     )
