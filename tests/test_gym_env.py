@@ -335,3 +335,23 @@ def test_minari_dict_dataset_is_flattened_like_the_env(tmp_path):
     assert demos["observation"].shape == (t, 3)
     assert np.allclose(demos["observation"][:, 0].numpy(), obs["speed"][:-1, 0])
     assert np.allclose(demos["next", "observation"][:, 1:].numpy(), obs["goal"][1:])
+
+
+def test_reacher_expert_reaches_the_target():
+    """The shipped Reacher-v5 expert ends on the target (a random policy ends ~0.2 m away)."""
+    import gymnasium as gym
+
+    from drlr.envs.reacher_expert import reach
+
+    env = gym.make("Reacher-v5")
+    returns, distances = [], []
+    for seed in range(3):
+        obs, _ = env.reset(seed=seed)
+        total = 0.0
+        for _ in range(50):
+            obs, reward, _, _, _ = env.step(reach(obs))
+            total += reward
+        returns.append(total)
+        distances.append(float(np.linalg.norm(obs[8:10])))
+    env.close()
+    assert max(distances) < 0.01 and min(returns) > -8.0, (returns, distances)  # random: about -43
