@@ -121,6 +121,32 @@ def efficiency_table(groups: dict[str, dict[str, list[Run]]], threshold: float) 
     return lines
 
 
+def gap_table(groups: dict[str, dict[str, list[Run]]]) -> list[str]:
+    """Hybrid minus RL policy at the last evaluation, per run: what the deployed policy has not yet
+    learned of what the selector does (0 for methods without a reference)."""
+    lines = [
+        "| task | method | seeds | return gap: mean [95 % CI] | success gap: mean [95 % CI] |",
+        "|---|---|---|---|---|",
+    ]
+    for task, methods in sorted(groups.items()):
+        for method, group in sorted(methods.items()):
+            gaps = {}
+            for metric in ("return", "success"):
+                pairs = [
+                    (r.last(f"eval/hybrid/{metric}"), r.last(f"eval/rl/{metric}")) for r in group
+                ]
+                gaps[metric] = np.array(
+                    [h - p for h, p in pairs if h is not None and p is not None]
+                )
+            if not gaps["return"].size:
+                continue
+            lines.append(
+                f"| {task} | {method} | {len(group)} | {_est(estimate(gaps['return']))} "
+                f"| {_est(estimate(gaps['success']))} |"
+            )
+    return lines
+
+
 def improvement_table(groups: dict[str, dict[str, list[Run]]]) -> list[str]:
     lines = [
         "| task | X vs Y | policy | P(X > Y) [95 % CI], final eval return |",
@@ -264,6 +290,10 @@ def write_report(
         "## Sample efficiency",
         "",
         *efficiency_table(groups, threshold),
+        "",
+        "## Hybrid minus RL policy (what the deployed policy still lacks)",
+        "",
+        *gap_table(groups),
         "",
         "## Probability of improvement",
         "",

@@ -119,6 +119,8 @@ def test_report_tables_figures_and_pending_cells(study: Path, tmp_path: Path):
     assert rows  # the task label includes the reward kind
     assert "| bucket_loading (sparse) | drlr | 1 of 4 | 10: 3,000; 11: > 4,000;" in text
     assert "| bucket_loading (sparse) | drlr vs ibrl | rl | 0.20 [" in text
+    # hybrid 50 minus rl 0, 0, 1, 1: gap 50, 50, 49, 49 -> mean 49.5
+    assert "| bucket_loading (sparse) | drlr | 4 | 49.5 [49, 50] |" in text
     # the pending cell: 4,000 frames at the drlr runs' 20 frames/s = 200 s = 0.06 core-hours
     assert "| bucket_loading (sparse) | drlr | 14 | 4,000 | 0.06 (20.0 frames/s) |" in text
     # no drlr_td3 run yet: the runs with its update cost (UTD 5, 5 critics: ibrl) give 5 frames/s
