@@ -20,6 +20,7 @@ from conftest import FAST, run_cli
 from omegaconf import OmegaConf
 from pendulum_demos import write_pendulum_demos
 
+from drlr.checkpoint import write_manifest
 from drlr.cli import main
 from drlr.config import compose
 from drlr.data import TRANSITION_KEYS, write_minari
@@ -104,6 +105,16 @@ def _copy(trained, tmp_path) -> pathlib.Path:
     return run
 
 
+def _plant(obj, path: pathlib.Path) -> None:
+    """Write ``obj`` to ``path`` as an attacker would: inside a checkpoint, its manifest is rewritten
+    too (the manifest detects damage, not tampering; safe loading must refuse the file)."""
+    torch.save(obj, path)
+    for folder in path.parents:
+        if folder.name.startswith("ckpt-"):
+            write_manifest(folder)
+            break
+
+
 def _snapshot(root: pathlib.Path):
     return {p: (p.stat().st_size, p.stat().st_mtime_ns) for p in root.rglob("*")}
 
@@ -118,7 +129,7 @@ def _one_error_line(capsys, rc, *needles):
 @pytest.mark.parametrize("crafted", CRAFTED)
 def test_a_crafted_file_is_refused_and_nothing_of_it_runs(trained, tmp_path, capsys, crafted):
     run, marker = _copy(trained, tmp_path), tmp_path / "MARKER"
-    torch.save({"format": "drlr-reference-v1", "payload": Touch(marker)}, run / crafted)
+    _plant({"format": "drlr-reference-v1", "payload": Touch(marker)}, run / crafted)
     before = _snapshot(run)
     for args in (
         ["eval", f"checkpoint={run}", "episodes=1"],
@@ -136,7 +147,7 @@ def test_a_crafted_file_is_refused_and_nothing_of_it_runs(trained, tmp_path, cap
 def test_the_drlr_command_refuses_a_crafted_state(trained, tmp_path):
     run, marker = _copy(trained, tmp_path), tmp_path / "MARKER"
     state = run / CRAFTED[0]
-    torch.save({"frames": 200, "config": {}, "rng": Touch(marker)}, state)
+    _plant({"frames": 200, "config": {}, "rng": Touch(marker)}, state)
     res = run_cli("train", f"resume={run}", "total_frames=300", cwd=tmp_path)
     err = [ln for ln in res.stderr.splitlines() if ln.strip()]
     assert res.returncode == 2 and len(err) == 1, res.stderr[-2000:]
@@ -152,7 +163,7 @@ def test_a_run_whose_config_names_code_needs_allow_code(trained, tmp_path, capsy
     state_path = run / CRAFTED[0]
     state = torch.load(state_path, weights_only=True)
     state["config"]["env"]["imports"] = ["evil_mod"]
-    torch.save(state, state_path)
+    _plant(state, state_path)
     cfg = OmegaConf.load(run / "config.yaml")
     cfg.env.name = "evil_mod:Pendulum-v1"
     OmegaConf.save(cfg, run / "config.yaml")
