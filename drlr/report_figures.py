@@ -96,12 +96,27 @@ def learning_curves(task: str, runs: Sequence[Run], path: Path) -> Path:
     for ax, (name, title) in zip(axes.flat, CURVES, strict=True):
         for method, group in sorted(groups.items()):
             _band(ax, group, name, colours[method], method)
+            if "hybrid" in name:  # the reference alone, evaluated before RL starts (frame 0)
+                ref = [
+                    v for r in group if (v := r.last(f"ref/{name.rsplit('/', 1)[1]}")) is not None
+                ]
+                if ref:
+                    ax.plot(
+                        0,
+                        np.mean(ref),
+                        "x",
+                        color=colours[method],
+                        markersize=9,
+                        label=f"{method}: reference alone",
+                    )
         ax.set_title(title, fontsize=10)
         ax.set_xlabel("env frames")
         ax.grid(alpha=0.3)
         if "success" in name:
             ax.set_ylim(-0.05, 1.05)
     axes.flat[0].legend(fontsize=8)
+    if axes.flat[1].lines:
+        axes.flat[1].legend(fontsize=8)
     fig.suptitle(f"{task}: mean over seeds, 95 % bootstrap band")
     fig.tight_layout()
     return _finish(fig, path)
