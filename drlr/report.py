@@ -171,13 +171,14 @@ def update_cost(algo: dict[str, Any]) -> tuple[Any, Any]:
 
 def estimated_fps(runs: Sequence[Run], pending: Pending) -> float | None:
     """Median of the runs' last ``train/fps``: same task and method, else same method, else the
-    same task and update cost (UTD and number of critics)."""
+    same task and update cost (UTD and number of critics), else the same update cost."""
     rules = (
         lambda r: r.task == pending.task and r.method == pending.method,
         lambda r: r.method == pending.method,
         lambda r: (
             r.task == pending.task and update_cost(r.config.get("algo") or {}) == pending.cost
         ),
+        lambda r: update_cost(r.config.get("algo") or {}) == pending.cost,
     )
     for same in rules:
         values = [v for r in runs if same(r) and (v := r.last("train/fps"))]
