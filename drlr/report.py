@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 
 from drlr import DrlrError
-from drlr.report_data import Pending, Run, export_run, load_runs
+from drlr.report_data import Pending, Run, export_run, load_runs, write_pending
 from drlr.report_figures import diagnostics, learning_curves, sample_efficiency
 from drlr.report_stats import Estimate, estimate, first_reaching, probability_of_improvement
 
@@ -261,6 +261,7 @@ def write_report(
     if export:
         for run in runs:
             export_run(run, out / "runs" / _slug(f"{run.task}-{run.method}-s{run.seed}"))
+        write_pending(pending, out / "runs")
     partial = [r for r in runs if not r.complete]
     text = [
         "# drlr report",

@@ -183,7 +183,23 @@ def load_runs(paths: Iterable[str | os.PathLike]) -> tuple[list[Run], list[Pendi
                 raise DrlrError(f"{path}: holds no run (no config.yaml or {SWEEP_FILE} below it)")
             r, p = load_runs(inside)
             runs, pending = runs + r, pending + p
+            pending += read_pending(path)
     return runs, pending
+
+
+PENDING_FILE = "pending.yaml"
+
+
+def write_pending(pending: Sequence[Pending], folder: Path) -> None:
+    """Record pending cells beside exported runs, so a report of the export lists them too."""
+    rows = [dict(p.__dict__, cost=list(p.cost)) for p in pending]
+    (folder / PENDING_FILE).write_text(yaml.safe_dump(rows, sort_keys=False))
+
+
+def read_pending(folder: Path) -> list[Pending]:
+    path = folder / PENDING_FILE
+    rows = yaml.safe_load(path.read_text()) if path.is_file() else []
+    return [Pending(**dict(row, cost=tuple(row.get("cost") or (None, None)))) for row in rows or []]
 
 
 def export_run(run: Run, out: Path) -> Path:

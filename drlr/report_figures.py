@@ -88,11 +88,15 @@ def _finish(fig, path: Path) -> Path:
     return path
 
 
-def learning_curves(task: str, runs: Sequence[Run], path: Path) -> Path:
-    plt = _plt()
-    fig, axes = plt.subplots(2, 2, figsize=FIGSIZE, dpi=DPI)
+def _panels(runs: Sequence[Run]):
+    """A 2 x 2 figure, the runs grouped by method, and a colour per method."""
+    fig, axes = _plt().subplots(2, 2, figsize=FIGSIZE, dpi=DPI)
     groups = _by_method(runs)
-    colours = _colours(groups)
+    return fig, axes, groups, _colours(groups)
+
+
+def learning_curves(task: str, runs: Sequence[Run], path: Path) -> Path:
+    fig, axes, groups, colours = _panels(runs)
     for ax, (name, title) in zip(axes.flat, CURVES, strict=True):
         for method, group in sorted(groups.items()):
             _band(ax, group, name, colours[method], method)
@@ -151,10 +155,7 @@ def sample_efficiency(
 
 
 def diagnostics(task: str, runs: Sequence[Run], path: Path) -> Path:
-    plt = _plt()
-    fig, axes = plt.subplots(2, 2, figsize=FIGSIZE, dpi=DPI)
-    groups = _by_method(runs)
-    colours = _colours(groups)
+    fig, axes, groups, colours = _panels(runs)
     for ax, (names, title) in zip(axes.flat, DIAGNOSTICS, strict=True):
         for method, group in sorted(groups.items()):
             for name, style in zip(names, ("-", "--"), strict=False):

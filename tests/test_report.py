@@ -142,7 +142,10 @@ def test_report_tables_figures_and_pending_cells(study: Path, tmp_path: Path):
     assert not list((out / "runs").rglob("state.pt"))
     again = tmp_path / "again"
     assert main(["report", str(out / "runs"), f"out={again}"]) == 0
-    assert drlr_row in (again / "report.md").read_text()
+    again_text = (again / "report.md").read_text()
+    assert (
+        drlr_row in again_text and "| bucket_loading (sparse) | drlr | 14 | 4,000 |" in again_text
+    )
 
 
 @pytest.mark.parametrize(
