@@ -374,7 +374,7 @@ def run_cell(
             )
         seconds = time.monotonic() - start
         if proc.returncode == 0 and cell_state(run_dir) == "complete":
-            return CellResult(cell, "complete", seconds, f"{state} -> complete")
+            return CellResult(cell, "complete", seconds, f"{state} -> complete on {where}")
         return CellResult(
             cell, "failed", seconds, f"exit {proc.returncode}: {_last_error(log)}; log: {log}"
         )
