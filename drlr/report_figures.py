@@ -144,6 +144,7 @@ def sample_efficiency(
                     ax.plot(hit, y, "o", color="black")
         ax.set_yticks(range(len(groups)), sorted(groups))
         ax.set_ylim(-0.7, len(groups) - 0.3)
+        ax.set_xlim(left=0)
         ax.set_xlabel(f"env frames until {metric} >= {threshold}")
         ax.set_title(task, fontsize=10)
         ax.grid(alpha=0.3)
