@@ -14,10 +14,7 @@ periodic checkpoint. :class:`TrainingRun` builds every part; :func:`train` is th
 from __future__ import annotations
 
 import datetime as dt
-import os
 import random
-import sys
-import threading
 from pathlib import Path
 from typing import Any
 
@@ -55,7 +52,7 @@ from drlr.run_dirs import check_run_dir
 from drlr.selection import refresh_selector
 from drlr.stop_signals import StopOnSignal
 from drlr.updates import AlgorithmStepper
-from drlr.worker_faults import WorkerWatchdog, is_worker_failure, worker_failure
+from drlr.worker_faults import is_worker_failure, watch_workers, worker_failure
 
 DEFAULT_REPLAY_CAPACITY = 1_000_000
 
@@ -401,39 +398,18 @@ class TrainingRun:
         path = self.save(frames)
         return f"{cause} at {frames} frames; checkpoint {path}; continue with: drlr train resume={self.run_dir}"
 
-    def _start_watchdog(self) -> WorkerWatchdog | None:
-        """Watch multi-process collectors' workers (:mod:`drlr.worker_faults`)."""
-        self._fault_lock = threading.Lock()
-        procs = getattr(self.collector, "procs", None)
-        if not procs:
-            return None
-
-        def progress() -> tuple[int, int]:
-            return self.trainer.collected_frames, self.stepper.optimizer_step_count
-
-        def fail(cause: str) -> None:
-            if not self._fault_lock.acquire(blocking=False):
-                return  # the main thread is handling it
-            print(
-                f"drlr train: error: {self._save_after_fault(cause)}", file=sys.stderr, flush=True
-            )
-            for p in procs:
-                if p.exitcode is None:
-                    p.kill()
-            os._exit(2)
-
-        watchdog = WorkerWatchdog(procs, progress, fail)
-        watchdog.start()
-        return watchdog
-
     def train(self) -> dict[str, Any]:
         self.last_eval: dict[str, float] = {}
         self.stop_hook.install()
-        watchdog = self._start_watchdog()
+        watchdog = watch_workers(
+            self.collector,
+            lambda: (self.trainer.collected_frames, self.stepper.optimizer_step_count),
+            self._save_after_fault,
+        )
         try:
             self.trainer.train()
         except RuntimeError as exc:
-            if not is_worker_failure(exc) or not self._fault_lock.acquire(blocking=False):
+            if not is_worker_failure(exc) or (watchdog is not None and not watchdog.claim()):
                 raise
             raise DrlrError(self._save_after_fault(worker_failure(exc))) from exc
         finally:

@@ -10,7 +10,9 @@ stops with one line saying which worker died and how to resume; nothing trained 
 
 from __future__ import annotations
 
+import os
 import re
+import sys
 import threading
 import time
 from collections.abc import Callable, Sequence
@@ -31,28 +33,34 @@ def worker_failure(exc: BaseException) -> str:
 
 
 class WorkerWatchdog(threading.Thread):
-    """Checks the collector's worker processes every ``poll`` seconds while a run trains.
+    r"""Checks the collector's worker processes every ``poll`` seconds while a run trains.
 
     TorchRL notices a dead worker only where it waits with a timeout; a death during the weight
     push that ends a round leaves the main thread blocked on the dead worker's pipe for ever.
     When a worker is dead and the run has made no progress (``progress()``: frames and gradient
-    steps) for ``grace`` seconds, the main thread is stuck: :meth:`fail` is called from this
-    thread, and the run writes its checkpoint (the learner is idle, waiting on the pipe), prints
-    its one line and exits with status 2.
+    steps) for ``grace`` seconds, the main thread is stuck: :meth:`fail` runs in this thread,
+    ``save(cause)`` writes the checkpoint (the learner is idle, waiting on the pipe) and returns
+    the run's one line, which is printed before the process exits with status 2. Whichever thread
+    handles a dead worker first :meth:`claim`\ s it; the other leaves it alone.
     """
 
     def __init__(
         self,
         procs: Sequence[Any],
         progress: Callable[[], Any],
-        fail: Callable[[str], None],
+        save: Callable[[str], str],
         poll: float = 1.0,
         grace: float = 10.0,
     ) -> None:
         super().__init__(name="drlr-worker-watchdog", daemon=True)
-        self.procs, self.progress, self.fail = list(procs), progress, fail
+        self.procs, self.progress, self.save = list(procs), progress, save
         self.poll, self.grace = poll, grace
         self.finished = threading.Event()
+        self._claimed = threading.Lock()
+
+    def claim(self) -> bool:
+        """True for the first caller only: that thread handles the dead worker."""
+        return self._claimed.acquire(blocking=False)
 
     def dead_worker(self) -> str | None:
         for i, p in enumerate(self.procs):
@@ -71,5 +79,26 @@ class WorkerWatchdog(threading.Thread):
                 self.fail(cause)
                 return
 
+    def fail(self, cause: str) -> None:
+        if not self.claim():
+            return  # the main thread is handling it
+        print(f"drlr train: error: {self.save(cause)}", file=sys.stderr, flush=True)
+        for p in self.procs:
+            if p.exitcode is None:
+                p.kill()
+        os._exit(2)
+
     def stop(self) -> None:
         self.finished.set()
+
+
+def watch_workers(
+    collector: Any, progress: Callable[[], Any], save: Callable[[str], str]
+) -> WorkerWatchdog | None:
+    """A started watchdog over a multi-process collector's workers (None for other collectors)."""
+    procs = getattr(collector, "procs", None)
+    if not procs:
+        return None
+    watchdog = WorkerWatchdog(procs, progress, save)
+    watchdog.start()
+    return watchdog
