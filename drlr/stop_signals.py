@@ -18,14 +18,15 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from torchrl.trainers import Trainer, TrainerHookBase
+from torchrl.trainers import Trainer
 
 from drlr.checkpoint import checkpoint_name
+from drlr.hooks import StatelessHook
 
 SIGNALS = (signal.SIGTERM, signal.SIGINT)
 
 
-class StopOnSignal(TrainerHookBase):
+class StopOnSignal(StatelessHook):
     """A ``post_steps_log`` hook: checkpoint and stop after SIGTERM / SIGINT."""
 
     def __init__(
@@ -70,12 +71,6 @@ class StopOnSignal(TrainerHookBase):
         just_saved = last is not None and last.name == checkpoint_name(frames)
         self.path = last if just_saved else self.checkpoint(frames)
         self._trainer.request_stop(f"{self.name} received")
-        return None
-
-    def state_dict(self) -> dict[str, Any]:
-        return {}
-
-    def load_state_dict(self, state_dict: dict[str, Any]) -> None:
         return None
 
     def register(self, trainer: Trainer, name: str = "stop_on_signal") -> None:
