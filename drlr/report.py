@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import csv
 import itertools
-import re
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -28,6 +27,7 @@ from drlr import DrlrError
 from drlr.report_data import Pending, Run, export_run, load_runs, write_pending
 from drlr.report_figures import diagnostics, learning_curves, sample_efficiency
 from drlr.report_stats import Estimate, estimate, first_reaching, probability_of_improvement
+from drlr.sweep import safe_name
 
 # The paper's Table eval_reward: mean eval return at the last step, 5 episodes, 350k frames (drawer).
 PUBLISHED: dict[tuple[str, str], float] = {
@@ -234,10 +234,6 @@ def protocol_lines(runs: Sequence[Run]) -> list[str]:
     return lines
 
 
-def _slug(text: str) -> str:
-    return re.sub(r"[^A-Za-z0-9_.-]+", "_", text).strip("_")
-
-
 def write_report(
     paths: Sequence[str], out: Path, threshold: float = 0.8, export: bool = False
 ) -> Path:
@@ -251,16 +247,16 @@ def write_report(
     out.mkdir(parents=True, exist_ok=True)
     groups = _groups(complete)
     figures = [
-        learning_curves(t, rs, out / f"curves-{_slug(t)}.png") for t, rs in _by_task(complete)
+        learning_curves(t, rs, out / f"curves-{safe_name(t)}.png") for t, rs in _by_task(complete)
     ]
     figures.append(sample_efficiency(complete, out / "sample_efficiency.png", threshold))
     figures += [
-        diagnostics(t, rs, out / f"diagnostics-{_slug(t)}.png") for t, rs in _by_task(complete)
+        diagnostics(t, rs, out / f"diagnostics-{safe_name(t)}.png") for t, rs in _by_task(complete)
     ]
     _write_summary(complete, out / "summary.csv", threshold)
     if export:
         for run in runs:
-            export_run(run, out / "runs" / _slug(f"{run.task}-{run.method}-s{run.seed}"))
+            export_run(run, out / "runs" / safe_name(f"{run.task}-{run.method}-s{run.seed}"))
         write_pending(pending, out / "runs")
     partial = [r for r in runs if not r.complete]
     text = [

@@ -14,6 +14,7 @@ resamples seeds. With 3 seeds the intervals are wide: that is the honest width.
 
 from __future__ import annotations
 
+import contextlib
 import warnings
 from dataclasses import dataclass
 
@@ -29,6 +30,19 @@ class Estimate:
     mean_ci: tuple[float, float]
     iqm_ci: tuple[float, float]
     n: int
+
+
+@contextlib.contextmanager
+def _numpy_seeded(seed: int):
+    """Seed NumPy's global generator for one rliable call, then restore it: some of the
+    bootstrap draws from it despite ``random_state``, which made an interval depend on the calls
+    before it."""
+    saved = np.random.get_state()
+    np.random.seed(seed)
+    try:
+        yield
+    finally:
+        np.random.set_state(saved)
 
 
 def _rliable():
@@ -49,7 +63,7 @@ def estimate(scores: np.ndarray, reps: int = REPS, seed: int = 0) -> Estimate:
     def both(s: np.ndarray) -> np.ndarray:
         return np.array([metrics.aggregate_mean(s), metrics.aggregate_iqm(s)])
 
-    with warnings.catch_warnings():
+    with warnings.catch_warnings(), _numpy_seeded(seed):
         warnings.simplefilter("ignore")
         point, ci = library.get_interval_estimates(
             {"x": x}, both, reps=reps, random_state=np.random.RandomState(seed)
@@ -71,7 +85,7 @@ def probability_of_improvement(
     library, metrics = _rliable()
     a = np.asarray(x, dtype=float).reshape(-1, 1)
     b = np.asarray(y, dtype=float).reshape(-1, 1)
-    with warnings.catch_warnings():
+    with warnings.catch_warnings(), _numpy_seeded(seed):
         warnings.simplefilter("ignore")
         point, ci = library.get_interval_estimates(
             {"p": [a, b]},

@@ -101,9 +101,15 @@ def split_options(args: Sequence[str]) -> tuple[dict[str, Any], list[str]]:
     return options, rest
 
 
+def safe_name(text: str) -> str:
+    """``text`` as a file name: runs of other characters than letters, digits and ``_.+-``
+    become ``_``."""
+    return _UNSAFE.sub("_", text).strip("_")
+
+
 def cell_name(values: Sequence[str]) -> str:
     """The run dir name of a cell: its swept values joined by ``-``, filesystem-safe."""
-    return "-".join(_UNSAFE.sub("_", v).strip("_") or "_" for v in values)
+    return "-".join(safe_name(v) or "_" for v in values)
 
 
 def parse_grid(args: Sequence[str], axis_keys: Sequence[str] = ()) -> Grid:
