@@ -37,6 +37,7 @@ from drlr.data import (
 )
 from drlr.envs import EnvFactory, make_env, observation_layout
 from drlr.evaluation import evaluate_policies, evaluation_gaps
+from drlr.exact_resume import align_frames, collector_state, resume_collector
 from drlr.hooks import (
     CollectionLogHook,
     EvalCheckpointHook,
@@ -238,6 +239,8 @@ class TrainingRun:
             init_random_frames=max(0, random_frames(cfg) - done),
         )
         self.collector.set_seed(int(cfg.seed) + done)
+        if done:
+            align_frames(self.collector, done, int(cfg.total_frames), random_frames(cfg))
         run_id = None if self.resume_state is None else self.resume_state.get("wandb_id")
         exp_name = self.run_dir.name
         if self.resume_state is not None:
@@ -278,7 +281,7 @@ class TrainingRun:
         self.eval_hook = EvalCheckpointHook(
             self.run_evaluation,
             self.save,
-            self.diagnostics,
+            self._log_diagnostics,
             int(cfg.eval.interval),
             int(cfg.checkpoint.interval),
             int(cfg.log_interval),
@@ -342,6 +345,14 @@ class TrainingRun:
         batch = self.sampler.sample()
         return to_float(training_diagnostics(self.algorithm, batch, self._demo_gaussian))
 
+    def _log_diagnostics(self) -> dict[str, Any]:
+        """Log :meth:`diagnostics` at once, not when the hook returns: a checkpoint written at the
+        same frame then holds their log step, and a run killed after it logs them once."""
+        metrics = self.diagnostics()
+        if metrics:
+            self.trainer._log(**metrics)
+        return {}
+
     # --------------------------------------------------------------------------- checkpointing
 
     def state_dict(self, frames: int) -> dict[str, Any]:
@@ -358,6 +369,7 @@ class TrainingRun:
             "collection": self.collection_log.state_dict(),
             "schedule": self.eval_hook.state_dict(),
             "trainer_log": {str(k): int(v) for k, v in self.trainer._last_log.items()},
+            "exact_collector": collector_state(self.collector),
         }
 
     def save(self, frames: int) -> Path:
@@ -389,6 +401,7 @@ class TrainingRun:
             self.eval_hook.load_state_dict(state["schedule"])
             self.trainer._last_log.update(state.get("trainer_log", {}))
         load_replay(self.replay, self.resume_ckpt / "replay")
+        resume_collector(self.collector, state, str(self.resume_ckpt))
         set_rng_state(state["rng"])
 
     # ------------------------------------------------------------------------------------ run

@@ -99,6 +99,12 @@ __all__ = [
 # Per-episode randomised quantities, and the state zeroed at reset (all [N, 1] but the first 2).
 _EPISODE_KEYS = ("density", "phi", "delta", "v0", "toe", "tan_b", "cos_b")
 _ZERO_AT_RESET = ("qd", "tau_hat", "qf", "qfd", "x_load", "volume", "soil_fx", "potential")
+# Everything a step reads that changes during an episode (get_exact_state / set_exact_state).
+_EXACT_KEYS = (
+    *("q", "qd", "q_ref", "tau_hat", "q_init", "d_max", "t", "phase", "edge_x", "edge_depth"),
+    *_EPISODE_KEYS,
+    *(k for k in _ZERO_AT_RESET if k not in ("qd", "tau_hat")),
+)
 _CHOICES = {
     "reward": ("sparse", "dense"),
     "admittance": ("one_sided", "two_sided"),
@@ -332,6 +338,30 @@ class BucketLoadingEnv(EnvBase):
             self.potential = potential
             out["reward"] = r
         return TensorDict(out, batch_size=self.batch_size, device=self.device)
+
+    # ------------------------------------------------------------------ exact resume
+    def get_exact_state(self) -> dict[str, torch.Tensor]:
+        """The state of every env (joints, soil, fill, phase, step, the episode's randomised
+        quantities) and the noise generator, as tensors: :meth:`set_exact_state` continues the
+        episodes bitwise (:mod:`drlr.exact_resume`)."""
+        state = {k: getattr(self, k).clone() for k in _EXACT_KEYS}
+        state["rng"] = self.rng.get_state()
+        return state
+
+    def set_exact_state(self, state: dict[str, torch.Tensor]) -> None:
+        """Restore :meth:`get_exact_state` (same ``num_envs``)."""
+        missing = [k for k in (*_EXACT_KEYS, "rng") if k not in state]
+        if missing:
+            raise DrlrError(f"bucket_loading: the saved env state lacks {missing[0]!r}")
+        n = self.batch_size[0]
+        for k in _EXACT_KEYS:
+            if state[k].shape[0] != n:
+                raise DrlrError(
+                    f"bucket_loading: the saved env state is for {state[k].shape[0]} envs, "
+                    f"this env has {n}: resume with the run's env.num_envs"
+                )
+            setattr(self, k, state[k].to(self.device).clone())
+        self.rng.set_state(state["rng"])
 
     # ------------------------------------------------------------------ rendering
     def render(self, index: int = 0, height: int = 240, width: int = 400) -> np.ndarray:

@@ -260,6 +260,45 @@ class OpenDrawerEnv(EnvBase):
         self._targets[index] = qpos
         mujoco.mj_forward(self.model, d)
 
+    # ----------------------------------------------------------------------------- exact resume
+    def get_exact_state(self) -> dict:
+        """Every simulation's full MuJoCo integration state (``mjSTATE_INTEGRATION``: time, qpos,
+        qvel, act, ctrl, solver warm start, ...), the accumulated joint targets, step counters,
+        sticky success flags and the reset-noise generators: :meth:`set_exact_state` continues
+        the episodes bitwise (:mod:`drlr.exact_resume`). Tensors, ints and strings only."""
+        spec = mujoco.mjtState.mjSTATE_INTEGRATION
+        sims = np.empty((self.num_envs, mujoco.mj_stateSize(self.model, spec)))
+        for d, row in zip(self.datas, sims, strict=True):
+            mujoco.mj_getState(self.model, d, row, spec)
+        return {
+            "sim": torch.from_numpy(sims),
+            "targets": torch.from_numpy(self._targets.copy()),
+            "steps": torch.from_numpy(self._steps.copy()),
+            "succeeded": torch.from_numpy(self._succeeded.copy()),
+            "rngs": [rng.bit_generator.state for rng in self._rngs],
+        }
+
+    def set_exact_state(self, state: dict) -> None:
+        """Restore :meth:`get_exact_state` (same ``num_envs``)."""
+        missing = [k for k in ("sim", "targets", "steps", "succeeded", "rngs") if k not in state]
+        if missing:
+            raise DrlrError(f"open_drawer: the saved env state lacks {missing[0]!r}")
+        spec = mujoco.mjtState.mjSTATE_INTEGRATION
+        sims = state["sim"].numpy()
+        if sims.shape != (self.num_envs, mujoco.mj_stateSize(self.model, spec)):
+            raise DrlrError(
+                f"open_drawer: the saved env state has shape {tuple(sims.shape)}, this env needs "
+                f"{self.num_envs} simulations: resume with the run's env.num_envs"
+            )
+        for d, row in zip(self.datas, sims, strict=True):
+            mujoco.mj_setState(self.model, d, row, spec)
+            mujoco.mj_forward(self.model, d)
+        self._targets = state["targets"].numpy().copy()
+        self._steps = state["steps"].numpy().copy()
+        self._succeeded = state["succeeded"].numpy().copy()
+        for rng, saved in zip(self._rngs, state["rngs"], strict=True):
+            rng.bit_generator.state = saved
+
     def state_tensordict(self, action=None) -> TensorDictBase:
         """What a step would output for the current states (observation, reward, its terms,
         flags), without stepping; ``action`` (default zeros) enters the action penalty."""
