@@ -5,13 +5,16 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import torch
-from tensordict import TensorDictBase
+from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 from torchrl.objectives import SACLoss
 from torchrl.objectives.sac import compute_rsample_log_prob
+from torchrl.objectives.utils import distance_loss
 
 from drlr.losses.bootstrap import BootstrapSelectionMixin, SelectionKeys
+from drlr.losses.tanh_gaussian import TanhGaussianHead
+from drlr.selection import critic_values
 
 ACTOR_Q_REDUCTIONS = ("min", "mean")
 
@@ -109,6 +112,7 @@ class DRLRLoss(BootstrapSelectionMixin, SACLoss):
         )
         super().__init__(actor_network, qvalue_network, **sac_kwargs)
         self.actor_q_reduction = actor_q_reduction
+        self._pi_head = TanhGaussianHead.of(self.actor_network, self.tensor_keys.observation)
         self._init_selection(
             reference,
             rule=rule,
@@ -124,56 +128,75 @@ class DRLRLoss(BootstrapSelectionMixin, SACLoss):
             bc_anneal=bc_anneal,
         )
 
+    def _pi_sample(self, tensordict: TensorDictBase) -> tuple[torch.Tensor, torch.Tensor]:
+        """A reparameterised action of pi and its log-prob at the rows' observations.
+
+        Through :class:`~drlr.losses.tanh_gaussian.TanhGaussianHead` when the actor is drlr's
+        tanh-Gaussian (the same numbers as TorchRL's ``get_dist`` path, without building the
+        distribution), else through TorchRL's ``get_dist`` on a shallow copy of the rows.
+        """
+        if self._pi_head is not None:
+            return self._pi_head(tensordict.get(self.tensor_keys.observation))
+        with (
+            set_exploration_type(ExplorationType.RANDOM),
+            self.actor_network_params.to_module(self.actor_network, preserve_module_state=False),
+        ):
+            return compute_rsample_log_prob(self.actor_network.get_dist(tensordict.copy()))
+
+    def _critic_q(self, params: TensorDictBase, obs: torch.Tensor, action: torch.Tensor):
+        """Q of every critic of the ensemble under ``params`` (``[N, B]``)."""
+        obs_td = TensorDict({self.tensor_keys.observation: obs}, obs.shape[:-1])
+        return critic_values(self.qvalue_network, params, obs_td, action)
+
     def qvalue_v2_loss(self, tensordict: TensorDictBase):
-        """SAC's critic loss (eq. crtic_update); its row weights keep the demo rows with
-        ``demos_in_critic``."""
+        """SAC's critic loss (eq. crtic_update) on the target of :meth:`_compute_target_v2`.
+
+        TorchRL's ``SACLoss.qvalue_v2_loss`` on tensors: the critics evaluated at once on their
+        stacked parameters, no TensorDict round trip. Its row weights keep the demo rows with
+        ``demos_in_critic``. Returns the loss and the ``td_error`` (max over critics, ``[B]``).
+        """
         with self._critic_rows():
-            return super().qvalue_v2_loss(tensordict)
+            weights = self._maybe_get_priority_weight(tensordict)
+        target = self._compute_target_v2(tensordict)
+        keys = self.tensor_keys
+        obs, action = tensordict.get(keys.observation), tensordict.get(keys.action)
+        pred = self._critic_q(self.qvalue_network_params, obs, action)
+        td_error = (pred - target).abs()
+        loss = distance_loss(pred, target.expand_as(pred), loss_function=self.loss_function).sum(0)
+        loss = self._reduce_loss(loss, tensordict=tensordict, weights=weights)
+        return loss, {"td_error": td_error.detach().max(0)[0]}
 
     def _compute_target_v2(self, tensordict: TensorDictBase) -> torch.Tensor:
         """Eq. target_est_sac: ``[B]`` targets with a* from the rule and the RL sample's log-prob."""
-        tensordict = tensordict.clone(False)
+        if getattr(self.value_estimator, "average_rewards", False):
+            tensordict = tensordict.clone(False)  # the estimator rewrites the rewards
         with torch.no_grad():
-            next_td = tensordict.get("next").copy()
-            with (
-                set_exploration_type(ExplorationType.RANDOM),
-                self.actor_network_params.to_module(
-                    self.actor_network, preserve_module_state=False
-                ),
-            ):
-                a_rl, log_prob = compute_rsample_log_prob(self.actor_network.get_dist(next_td))
+            next_td = tensordict.get("next")
+            a_rl, log_prob = self._pi_sample(next_td)
             q_next = self._next_value(tensordict, next_td.get(self.tensor_keys.observation), a_rl)
             next_value = q_next - self._alpha * log_prob.reshape(q_next.shape)
-            tensordict.set(
-                ("next", self.value_estimator.tensor_keys.value), next_value.unsqueeze(-1)
-            )
-            target = self.value_estimator.value_estimate(tensordict).squeeze(-1)
+            target = self.value_estimator.value_estimate(
+                tensordict, next_value=next_value.unsqueeze(-1)
+            ).squeeze(-1)
         self._last_target = target
         return target
 
     def actor_loss(
         self, tensordict: TensorDictBase
     ) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
-        """SAC's actor loss (eq. actor_update); with ``actor_q_reduction="mean"`` the Q term is the
-        mean over every critic of the ensemble (RLPD) instead of their min. With
-        ``skip_actor_terms`` (a step whose actor and temperature do not update) it is not computed:
-        zero loss and log-prob."""
+        """SAC's actor loss (eq. actor_update): alpha log pi(a~|s) - Q(s, a~) through detached
+        critic weights, Q the min over the critics or, with ``actor_q_reduction="mean"``, their mean
+        (RLPD). With ``skip_actor_terms`` (a step whose actor and temperature do not update) it is
+        not computed: zero loss and log-prob."""
         if self.skip_actor_terms:
             zero = torch.zeros(tensordict.shape, device=tensordict.device)
             return zero.mean(), {"log_prob": zero}
-        if self.actor_q_reduction == "min":
-            return super().actor_loss(tensordict)
-        with (
-            set_exploration_type(ExplorationType.RANDOM),
-            self.actor_network_params.to_module(self.actor_network, preserve_module_state=False),
-        ):
-            a, log_prob = compute_rsample_log_prob(self.actor_network.get_dist(tensordict))
-        td_q = tensordict.select(*self.qvalue_network.in_keys, strict=False)
-        td_q.set(self.tensor_keys.action, a)
-        q = self._vmap_qnetworkN0(td_q, self._cached_detached_qvalue_params)
-        q = q.get(self.tensor_keys.state_action_value).mean(0).squeeze(-1)
-        loss = self._alpha * log_prob - q
         weights = self._maybe_get_priority_weight(tensordict)
+        a, log_prob = self._pi_sample(tensordict)
+        obs = tensordict.get(self.tensor_keys.observation)
+        q = self._critic_q(self._cached_detached_qvalue_params, obs, a)
+        q = q.min(0)[0] if self.actor_q_reduction == "min" else q.mean(0)
+        loss = self._alpha * log_prob - q
         return self._reduce_loss(loss, tensordict=tensordict, weights=weights), {
             "log_prob": log_prob.detach()
         }
