@@ -1,7 +1,8 @@
 """Atomic checkpoints of a run: ``<run_dir>/checkpoints/``.
 
 Each checkpoint is a folder ``ckpt-<frames>`` holding ``state.pt`` (networks, optimisers, loss
-state such as the entropy temperature, counters, RNG states, the logger's run id) and ``replay/``
+state such as the entropy temperature, counters, RNG states, the training env's and collector's
+state for an exact resume (:mod:`drlr.exact_resume`), the logger's run id) and ``replay/``
 (the filled rows of the online replay buffer, their priorities and the writer cursor). It is
 written under a temporary name and renamed when complete; the file ``latest`` (replaced atomically) names the newest complete one.
 A run killed at any moment, even with SIGKILL, therefore resumes from its last complete
