@@ -197,6 +197,23 @@ def critic_values(
     return torch.vmap(one, (None, 0), randomness="different")(td, params).squeeze(-1)
 
 
+def ensemble_q(
+    critic: nn.Module,
+    params: TensorDictBase,
+    obs: torch.Tensor,
+    action: torch.Tensor,
+    obs_key="observation",
+) -> torch.Tensor:
+    """:func:`critic_values` from the observation tensor: ``[N, *batch]``, no TensorDict built
+    when the critic's structure allows batched matmuls."""
+    stacked = stacked_critic(critic)
+    if stacked is not None:
+        batch = obs.shape[:-1]
+        q = stacked(params, obs.reshape(-1, obs.shape[-1]), action.reshape(-1, action.shape[-1]))
+        return q.reshape(q.shape[0], *batch)
+    return critic_values(critic, params, TensorDict({obs_key: obs}, obs.shape[:-1]), action)
+
+
 class InferenceMode(TensorDictModuleBase):
     """Runs ``module`` in eval mode (no dropout) for acting; its training mode is restored after.
 

@@ -25,16 +25,17 @@ from typing import Any
 
 import torch
 from tensordict import TensorDict, TensorDictBase
-from tensordict.nn import TensorDictModuleBase
+from tensordict.nn import TensorDictModule, TensorDictModuleBase
 from tensordict.utils import NestedKey
 from torchrl.envs.utils import ExplorationType, set_exploration_type
+from torchrl.modules import Actor
 
 from drlr import DrlrError
 from drlr.critic_ensemble import stacked_critic
 from drlr.selection import (
     DEMO_RULES,
     check_rule,
-    critic_values,
+    ensemble_q,
     masked_mean,
     min_over_heads,
     nearest_demo_states,
@@ -50,6 +51,7 @@ _VMAP_CRITIC_CALLS = {
     "_vmap_qvalue_network00": True,
 }
 BC_ANNEALS = ("none", "selection")
+_PLAIN_MODULES = (TensorDictModule, Actor)  # exactly these classes: no exploration-type behaviour
 
 
 @dataclass
@@ -156,8 +158,17 @@ class BootstrapSelectionMixin:
 
     # -- demo rows ---------------------------------------------------------------------------------
     def _online_weight(self, tensordict: TensorDictBase) -> torch.Tensor | None:
-        """1 on online rows, 0 on demo rows (``[B]``; see :func:`drlr.selection.online_weight`)."""
-        return online_weight(tensordict, self.tensor_keys.is_demo, self.tensor_keys.index)
+        """1 on online rows, 0 on demo rows (``[B]``; see :func:`drlr.selection.online_weight`).
+
+        Remembered for the last tensordict asked about (the loss terms of one forward ask up to
+        six times about the same rows); :meth:`_forward_mixed` forgets it when it returns.
+        """
+        memo = self.__dict__.get("_online_memo")
+        if memo is not None and memo[0] is tensordict:
+            return memo[1]
+        weight = online_weight(tensordict, self.tensor_keys.is_demo, self.tensor_keys.index)
+        self.__dict__["_online_memo"] = (tensordict, weight)
+        return weight
 
     def _maybe_get_priority_weight(self, tensordict: TensorDictBase) -> torch.Tensor | None:
         """Priority weights times the online mask: demo rows do not train unless ``demos_in_loss``
@@ -206,6 +217,7 @@ class BootstrapSelectionMixin:
             out = base_forward(rows)
         finally:
             self._demo_next_obs = None
+            self.__dict__["_online_memo"] = None
         if mask is not None:
             priority = rows.get(self.tensor_keys.priority)
             full = priority.new_zeros(tensordict.shape)
@@ -281,8 +293,13 @@ class BootstrapSelectionMixin:
     # -- target critic -----------------------------------------------------------------------------
     def _target_q_all(self, obs: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
         """Q' of every target critic ``[N, B]``."""
-        obs_td = TensorDict({self.tensor_keys.observation: obs}, obs.shape[:-1])
-        return critic_values(self.qvalue_network, self.target_qvalue_network_params, obs_td, action)
+        return ensemble_q(
+            self.qvalue_network,
+            self.target_qvalue_network_params,
+            obs,
+            action,
+            self.tensor_keys.observation,
+        )
 
     def _target_q(
         self, obs: torch.Tensor, action: torch.Tensor, heads: torch.Tensor | None
@@ -291,6 +308,12 @@ class BootstrapSelectionMixin:
         return min_over_heads(self._target_q_all(obs, action), self.num_min, heads)
 
     def _mu(self, obs: torch.Tensor) -> torch.Tensor:
+        """mu's action; a plain ``TensorDictModule`` reference (drlr's BC / TD3+BC actors) runs
+        its network on the tensor directly, anything else through a TensorDict."""
+        ref = self.reference
+        if type(ref) in _PLAIN_MODULES and list(ref.in_keys) == [self.tensor_keys.observation]:
+            if list(ref.out_keys) == [self.tensor_keys.action]:
+                return ref.module(obs)
         with set_exploration_type(ExplorationType.DETERMINISTIC):
             td = TensorDict({self.tensor_keys.observation: obs}, obs.shape[:-1])
             return self.reference(td).get(self.tensor_keys.action)

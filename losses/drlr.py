@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import torch
-from tensordict import TensorDict, TensorDictBase
+from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 from torchrl.objectives import SACLoss
@@ -14,7 +14,7 @@ from torchrl.objectives.utils import distance_loss
 
 from drlr.losses.bootstrap import BootstrapSelectionMixin, SelectionKeys
 from drlr.losses.tanh_gaussian import TanhGaussianHead
-from drlr.selection import critic_values
+from drlr.selection import ensemble_q
 
 ACTOR_Q_REDUCTIONS = ("min", "mean")
 
@@ -145,8 +145,7 @@ class DRLRLoss(BootstrapSelectionMixin, SACLoss):
 
     def _critic_q(self, params: TensorDictBase, obs: torch.Tensor, action: torch.Tensor):
         """Q of every critic of the ensemble under ``params`` (``[N, B]``)."""
-        obs_td = TensorDict({self.tensor_keys.observation: obs}, obs.shape[:-1])
-        return critic_values(self.qvalue_network, params, obs_td, action)
+        return ensemble_q(self.qvalue_network, params, obs, action, self.tensor_keys.observation)
 
     def qvalue_v2_loss(self, tensordict: TensorDictBase):
         """SAC's critic loss (eq. crtic_update) on the target of :meth:`_compute_target_v2`.
