@@ -26,9 +26,10 @@ from __future__ import annotations
 
 import torch
 from tensordict import TensorDict, TensorDictBase
-from tensordict.nn import TensorDictModuleBase
+from tensordict.nn import TensorDictModule, TensorDictModuleBase
 from torch import nn
 from torchrl.envs.utils import ExplorationType, exploration_type, set_exploration_type
+from torchrl.modules import Actor
 
 from drlr import DrlrError
 from drlr.critic_ensemble import stacked_critic
@@ -214,6 +215,23 @@ def ensemble_q(
     return critic_values(critic, params, TensorDict({obs_key: obs}, obs.shape[:-1]), action)
 
 
+_PLAIN_MODULES = (TensorDictModule, Actor)  # exactly these classes: no exploration-type behaviour
+
+
+def reference_action(
+    reference: TensorDictModuleBase, obs: torch.Tensor, obs_key="observation", action_key="action"
+) -> torch.Tensor:
+    """mu(s) under deterministic exploration. A plain ``TensorDictModule`` / ``Actor`` from
+    ``obs_key`` to ``action_key`` (drlr's BC and TD3+BC policies) runs its network on the tensor;
+    any other module gets a TensorDict."""
+    if type(reference) in _PLAIN_MODULES and list(reference.in_keys) == [obs_key]:
+        if list(reference.out_keys) == [action_key]:
+            return reference.module(obs)
+    with set_exploration_type(ExplorationType.DETERMINISTIC):
+        td = TensorDict({obs_key: obs}, obs.shape[:-1])
+        return reference(td).get(action_key)
+
+
 class InferenceMode(TensorDictModuleBase):
     """Runs ``module`` in eval mode (no dropout) for acting; its training mode is restored after.
 
@@ -307,15 +325,11 @@ class ActionSelector(TensorDictModuleBase):
     def _q(
         self, obs: torch.Tensor, action: torch.Tensor, heads: torch.Tensor | None
     ) -> torch.Tensor:
-        obs_td = TensorDict({self.observation_key: obs}, obs.shape[:-1])
-        return min_over_heads(
-            critic_values(self.critic, self.critic_params, obs_td, action), self.num_min, heads
-        )
+        q = ensemble_q(self.critic, self.critic_params, obs, action, self.observation_key)
+        return min_over_heads(q, self.num_min, heads)
 
     def _mu(self, obs: torch.Tensor) -> torch.Tensor:
-        with set_exploration_type(ExplorationType.DETERMINISTIC):
-            td = TensorDict({self.observation_key: obs}, obs.shape[:-1])
-            return self.reference(td).get(self.action_key)
+        return reference_action(self.reference, obs, self.observation_key, self.action_key)
 
     def _demo_batch_value(self, heads: torch.Tensor | None) -> torch.Tensor:
         """Q'(s'_j, mu(s'_j)) on ``compare_batch_size`` demo states drawn now ``[M]``."""

@@ -24,11 +24,10 @@ from dataclasses import dataclass
 from typing import Any
 
 import torch
-from tensordict import TensorDict, TensorDictBase
-from tensordict.nn import TensorDictModule, TensorDictModuleBase
+from tensordict import TensorDictBase
+from tensordict.nn import TensorDictModuleBase
 from tensordict.utils import NestedKey
 from torchrl.envs.utils import ExplorationType, set_exploration_type
-from torchrl.modules import Actor
 
 from drlr import DrlrError
 from drlr.critic_ensemble import stacked_critic
@@ -41,6 +40,7 @@ from drlr.selection import (
     nearest_demo_states,
     online_weight,
     random_heads,
+    reference_action,
     select_reference,
 )
 
@@ -51,7 +51,6 @@ _VMAP_CRITIC_CALLS = {
     "_vmap_qvalue_network00": True,
 }
 BC_ANNEALS = ("none", "selection")
-_PLAIN_MODULES = (TensorDictModule, Actor)  # exactly these classes: no exploration-type behaviour
 
 
 @dataclass
@@ -308,15 +307,8 @@ class BootstrapSelectionMixin:
         return min_over_heads(self._target_q_all(obs, action), self.num_min, heads)
 
     def _mu(self, obs: torch.Tensor) -> torch.Tensor:
-        """mu's action; a plain ``TensorDictModule`` reference (drlr's BC / TD3+BC actors) runs
-        its network on the tensor directly, anything else through a TensorDict."""
-        ref = self.reference
-        if type(ref) in _PLAIN_MODULES and list(ref.in_keys) == [self.tensor_keys.observation]:
-            if list(ref.out_keys) == [self.tensor_keys.action]:
-                return ref.module(obs)
-        with set_exploration_type(ExplorationType.DETERMINISTIC):
-            td = TensorDict({self.tensor_keys.observation: obs}, obs.shape[:-1])
-            return self.reference(td).get(self.tensor_keys.action)
+        keys = self.tensor_keys
+        return reference_action(self.reference, obs, keys.observation, keys.action)
 
     def _demo_side(
         self, next_obs: torch.Tensor, heads, online: torch.Tensor | None
