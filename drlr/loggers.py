@@ -183,7 +183,8 @@ def _wandb_logger(
 
 def drop_scalars_after(run_dir: str | os.PathLike, frames: int) -> int:
     """Remove the CSV scalar rows logged after ``frames`` (a resumed run collects those frames
-    again and logs them anew, so each step appears once). Returns the number of rows removed.
+    again and logs them anew, so each step appears once), and a last row cut short by a kill (no
+    line end: its step could read as another one). Returns the number of rows removed.
 
     Only the CSV backend is rewritten: W&B refuses steps below its last one, so a resumed W&B
     run keeps the values first logged for the re-collected frames and continues after them.
@@ -192,7 +193,7 @@ def drop_scalars_after(run_dir: str | os.PathLike, frames: int) -> int:
     root = Path(run_dir) / "metrics" / "scalars"
     for path in root.rglob("*.csv") if root.is_dir() else ():
         lines = path.read_text().splitlines(keepends=True)
-        kept = [ln for ln in lines if not _after(ln, frames)]
+        kept = [ln for ln in lines if ln.endswith("\n") and not _after(ln, frames)]
         if len(kept) != len(lines):
             removed += len(lines) - len(kept)
             tmp = path.with_name(path.name + ".tmp")

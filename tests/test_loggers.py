@@ -32,3 +32,13 @@ def test_csv_and_tensorboard_receive_every_scalar(tmp_path):
 def test_unknown_backend_is_a_clear_error(tmp_path):
     with pytest.raises(DrlrError, match="unknown logger backend 'mlflow2'"):
         make_logger({"backends": ["mlflow2"]}, tmp_path, "exp")
+
+
+def test_resume_drops_rows_after_the_checkpoint_and_a_cut_last_row(tmp_path):
+    from drlr.loggers import drop_scalars_after
+
+    path = tmp_path / "metrics" / "scalars" / "train" / "loss.csv"
+    path.parent.mkdir(parents=True)
+    path.write_text("100,1.0\n200,2.0\n300,3.0\n3")  # killed while writing "300,..." of another row
+    assert drop_scalars_after(tmp_path, 200) == 2
+    assert path.read_text() == "100,1.0\n200,2.0\n"
