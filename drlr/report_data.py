@@ -74,7 +74,17 @@ def task_label(env: dict[str, Any]) -> str:
 
 
 def method_label(algo_name: str, cell_overrides: Sequence[str] = ()) -> str:
-    extra = [o for o in cell_overrides if o.split("=", 1)[0].split(".")[0] not in SKIP_LABEL_KEYS]
+    """``algo.name`` plus the cell's other swept keys, ``algo.`` dropped: ``drlr bc_weight=1``.
+
+    The group choices ``env=``, ``algo=``, ``seed=`` and the ``env.*`` keys (the task label's)
+    are left out.
+    """
+    extra = []
+    for override in cell_overrides:
+        key = override.split("=", 1)[0].lstrip("+~")
+        if key in SKIP_LABEL_KEYS or key.startswith("env."):
+            continue
+        extra.append(override.lstrip("+~").removeprefix("algo."))
     return " ".join([algo_name, *extra])
 
 

@@ -166,3 +166,11 @@ def test_bad_report_input_is_one_line(tmp_path, capsys, args, needle):
     assert main(["report", *args]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and needle in err[0], err
+
+
+def test_method_labels_keep_swept_algo_keys():
+    from drlr.report_data import method_label
+
+    cell = ["env=open_drawer", "env.reward=sparse", "algo=drlr", "algo.bc_weight=1", "seed=10"]
+    assert method_label("drlr", cell) == "drlr bc_weight=1"
+    assert method_label("ibrl", ["env=bucket_loading", "algo=ibrl", "seed=11"]) == "ibrl"
