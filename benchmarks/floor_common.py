@@ -144,6 +144,9 @@ def parse_args(description: str) -> argparse.Namespace:
     p.add_argument("--frames", type=int, default=1000, help="timed frames (collection + updates)")
     p.add_argument("--capacity", type=int, default=100_000, help="ring buffer size")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument(
+        "--reference", action="store_true", help="also do IBRL's reference-policy work (floor_td3)"
+    )
     return p.parse_args()
 
 

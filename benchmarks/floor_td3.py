@@ -1,6 +1,7 @@
-"""Raw-PyTorch TD3-ensemble floor of ``drlr bench`` for the IBRL family (``ibrl``, ``drlr_td3``).
+"""Raw-PyTorch TD3-ensemble floors of ``drlr bench``: ``floor_td3`` and, with ``--reference``,
+``floor_ibrl`` (for ``ibrl`` and ``drlr_td3``).
 
-It mirrors ``configs/algo/ibrl.yaml`` without the reference policy: a deterministic tanh actor
+It mirrors ``configs/algo/ibrl.yaml``: a deterministic tanh actor
 (``actor_net``: 256-256 ReLU, dropout 0.1 while training), an ensemble of ``num_qvalue_nets``
 LayerNorm critics (Linear -> LayerNorm -> ReLU per hidden layer, no dropout) held as stacked
 weights and evaluated with one batched matmul per layer, target copies of both, a numpy ring
@@ -13,6 +14,12 @@ buffer, one env, Gaussian exploration noise (``exploration_std``). Per gradient 
 - every ``actor_update_interval`` steps, the actor loss ``-mean_k mean Q_k(s, mu(s))`` through
   detached critic weights (one backward of the sum);
 - gradient-norm clip per optimiser (``grad_clip``), Adam, a fused soft update of both targets.
+
+With ``--reference`` (``floor_ibrl``) it also does IBRL's work for a frozen reference policy mu
+(the actor's shape, no dropout, random weights: the floor times, it does not learn): acting picks
+pi's noisy action or mu(s), whichever Q' (min over a random pair) scores higher; the target
+bootstraps with the action a random pair of Q' scores higher among clip(mu'(s') + eps) and mu(s'),
+evaluated by a fresh pair (IBRL's ``q_agent.py``; drlr's ``rule=ibrl``).
 
 Prints ``BENCH_RESULT {json}``; run by ``drlr bench`` (see ``floor_sac.py`` for a manual call).
 """
@@ -123,6 +130,10 @@ def main() -> None:
         float(algo["noise_clip"]),
     )
     low, high = torch.as_tensor(task.low), torch.as_tensor(task.high)
+    mu = None
+    if args.reference:
+        mu = Actor(obs_dim, act_dim, list(anet["hidden"]), 0.0, task.low, task.high).eval()
+        mu.requires_grad_(False)
     buffer = RingBuffer(args.capacity, obs_dim, act_dim, args.seed)
     timers = PartTimers()
     count = [0]
@@ -132,8 +143,18 @@ def main() -> None:
         with torch.no_grad():
             a = actor(torch.from_numpy(obs))
             a = torch.maximum(torch.minimum(a + expl * torch.randn_like(a), high), low)
+            if mu is not None:
+                o = torch.from_numpy(obs).reshape(1, -1)
+                a = prefer_reference(a.reshape(1, -1), mu(o), o).reshape(a.shape)
         actor.train()
         return a.numpy()
+
+    def prefer_reference(a_rl, a_mu, obs):
+        """IBRL's choice per row: the action a random pair of Q' scores higher."""
+        pair = torch.randperm(n_q)[:num_min]
+        q_rl = critic_target(torch.cat([obs, a_rl], -1))[pair].min(0).values
+        q_mu = critic_target(torch.cat([obs, a_mu], -1))[pair].min(0).values
+        return torch.where(q_mu > q_rl, a_mu, a_rl)
 
     def one_update() -> None:
         with timers("replay"):
@@ -146,6 +167,11 @@ def main() -> None:
                 a2 = torch.maximum(torch.minimum(a2 + eps, high), low)
                 q2 = critic_target(torch.cat([o2, a2], -1))
                 pair = torch.randperm(n_q)[:num_min]
+                if mu is not None:  # IBRL: select with one pair, evaluate with a fresh one
+                    q2_mu = critic_target(torch.cat([o2, mu(o2)], -1))
+                    use_mu = q2_mu[pair].min(0).values > q2[pair].min(0).values
+                    q2 = torch.where(use_mu, q2_mu, q2)
+                    pair = torch.randperm(n_q)[:num_min]
                 y = r + gamma * (1 - term) * q2[pair].min(0).values
             q = critics(torch.cat([o, a], -1))
             total = (q - y).pow(2).mean()
@@ -168,7 +194,8 @@ def main() -> None:
         for _ in range(utd):
             one_update()
 
-    report(run_loop(args, task, buffer, act, update, timers, "floor_td3"))
+    program = "floor_ibrl" if mu is not None else "floor_td3"
+    report(run_loop(args, task, buffer, act, update, timers, program))
 
 
 if __name__ == "__main__":

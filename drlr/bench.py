@@ -11,8 +11,9 @@ the order rotates every round, so a floor and a drlr run meet each core and each
 The programs, per env:
 
 - the floor of each algorithm family that is asked for: ``benchmarks/floor_sac.py`` (for ``sac``,
-  ``drlr``, ``ibrl_sac``, ``rlpd``; the ``algo=sac`` config) and ``benchmarks/floor_td3.py`` (for
-  ``ibrl``, ``drlr_td3``; the ``algo=ibrl`` config without the reference policy);
+  ``drlr``, ``ibrl_sac``, ``rlpd``; the ``algo=sac`` config) and ``benchmarks/floor_td3.py
+  --reference`` (``floor_ibrl``, for ``ibrl`` and ``drlr_td3``: the ``algo=ibrl`` config, with
+  IBRL's work for a frozen reference policy in acting and in the target);
 - drlr's own loop (:class:`drlr.trainer.TrainingRun`) for each algo: ``logger=csv``, no evaluation,
   checkpoint or progress bar; ``init_random_frames`` is one collector batch, then ``warmup`` frames
   with updates, then the timed ``frames`` (collection + updates, every hook included).
@@ -48,7 +49,11 @@ from drlr import DrlrError
 
 SAC_FAMILY = ("sac", "drlr", "ibrl_sac", "rlpd")
 TD3_FAMILY = ("ibrl", "drlr_td3")
-FLOORS = {"floor_sac": ("floor_sac.py", "sac"), "floor_td3": ("floor_td3.py", "ibrl")}
+# floor -> (script, algo config it reads, extra arguments)
+FLOORS = {
+    "floor_sac": ("floor_sac.py", "sac", []),
+    "floor_ibrl": ("floor_td3.py", "ibrl", ["--reference"]),
+}
 PARTS = (
     "acting",
     "env",
@@ -79,7 +84,7 @@ def floor_of(algo: str) -> str:
     if algo in SAC_FAMILY:
         return "floor_sac"
     if algo in TD3_FAMILY:
-        return "floor_td3"
+        return "floor_ibrl"
     raise DrlrError(
         f"drlr bench has no floor for algo {algo!r}: choose from {', '.join(SAC_FAMILY + TD3_FAMILY)}"
     )
@@ -118,7 +123,7 @@ class Job:
     """One program of a round: a floor or a drlr algo on one env."""
 
     env: str
-    program: str  # floor_sac | floor_td3 | an algo name
+    program: str  # floor_sac | floor_ibrl | an algo name
     command: list[str]
 
 
@@ -184,7 +189,7 @@ def floor_job(plan: Plan, env: str, floor: str) -> Job:
     from drlr.losses.factory import resolve_entropy
     from drlr.trainer import plain
 
-    script, algo = FLOORS[floor]
+    script, algo, extra = FLOORS[floor]
     cfg = compose_for(env, algo)
     algo_cfg = plain(cfg.algo)
     if "alpha_init" in algo_cfg:
@@ -207,6 +212,7 @@ def floor_job(plan: Plan, env: str, floor: str) -> Job:
         str(replay_capacity(cfg)),
         "--seed",
         str(plan.seed),
+        *extra,
     ]
     return Job(env, floor, command)
 
