@@ -135,17 +135,25 @@ def read_run(run_dir: Path, cell_overrides: Sequence[str] | None = None) -> Run:
     )
 
 
+def label_overrides(common: Sequence[str], cell_overrides: Sequence[str]) -> list[str]:
+    """What names a sweep cell's method: the ``algo.*`` keys common to the sweep (a study of one
+    variant, e.g. ``algo.utd=5``), then the cell's own swept keys."""
+    shared = [o for o in common if o.lstrip("+~").startswith("algo.")]
+    return [*shared, *cell_overrides]
+
+
 def _sweep_runs(sweep_dir: Path) -> tuple[list[Run], list[Pending]]:
     record = yaml.safe_load((sweep_dir / SWEEP_FILE).read_text()) or {}
     runs, pending = [], []
+    common = record.get("common", [])
     for cell in record.get("cells", []):
         run_dir = sweep_dir / cell["name"]
         if cell_state(run_dir) == "complete":
-            runs.append(read_run(run_dir, cell["overrides"]))
+            runs.append(read_run(run_dir, label_overrides(common, cell["overrides"])))
             continue
-        pending.append(_pending_cell(record.get("common", []), cell, run_dir))
+        pending.append(_pending_cell(common, cell, run_dir))
         if (run_dir / "config.yaml").is_file():
-            partial = read_run(run_dir, cell["overrides"])
+            partial = read_run(run_dir, label_overrides(common, cell["overrides"]))
             partial.complete = False
             runs.append(partial)
     return runs, pending
@@ -158,7 +166,7 @@ def _pending_cell(common: list[str], cell: dict[str, Any], run_dir: Path) -> Pen
     done = checkpoint_frames(run_dir) or 0
     return Pending(
         task=task_label(dict(cfg.env)),
-        method=method_label(str(cfg.algo.name), cell["overrides"]),
+        method=method_label(str(cfg.algo.name), label_overrides(common, cell["overrides"])),
         seed=int(cfg.seed),
         frames_left=int(cfg.total_frames) - done,
         source=str(run_dir),

@@ -174,3 +174,7 @@ def test_method_labels_keep_swept_algo_keys():
     cell = ["env=open_drawer", "env.reward=sparse", "algo=drlr", "algo.bc_weight=1", "seed=10"]
     assert method_label("drlr", cell) == "drlr bc_weight=1"
     assert method_label("ibrl", ["env=bucket_loading", "algo=ibrl", "seed=11"]) == "ibrl"
+    from drlr.report_data import label_overrides
+
+    common = ["total_frames=10000", "algo.utd=5", "eval.episodes=5"]
+    assert method_label("drlr", label_overrides(common, cell)) == "drlr utd=5 bc_weight=1"
