@@ -2,8 +2,9 @@
 
 Every network reads the flat ``"observation"`` entry and writes the keys TorchRL's losses expect:
 
-- :func:`make_sac_actor`: a tanh-squashed Gaussian ``ProbabilisticActor`` writing ``loc``, ``scale``,
-  ``action`` and ``action_log_prob`` (the RL policy of SAC, DRLR and RLPD).
+- :func:`make_sac_actor`: a tanh-squashed Gaussian ``ProbabilisticActor`` writing ``loc``, ``scale``
+  and ``action`` (the RL policy of SAC, DRLR and RLPD; the losses draw and score their own samples,
+  so acting does not compute the log-prob).
 - :func:`make_deterministic_actor`: a tanh ``Actor`` writing ``action`` (TD3 / IBRL actors and the
   BC or TD3+BC reference policy).
 - :func:`make_critic`: a ``ValueOperator`` Q(s, a) writing ``state_action_value``; LayerNorm and
@@ -107,7 +108,6 @@ def make_sac_actor(
         spec=action_spec,
         distribution_class=TanhNormal,
         distribution_kwargs={"low": low, "high": high},
-        return_log_prob=True,
     )
 
 
