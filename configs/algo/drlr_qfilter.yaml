@@ -2,6 +2,8 @@
 # Q-filtered behaviour-cloning actor term of Nair et al. 2018 on the rows where mu (or the demo
 # action) beats pi under the target critic, and the demo rows in the critic loss (RLPD's symmetric
 # sampling). Everything else is configs/algo/drlr.yaml; algo=drlr stays the paper's method.
+# Measured in results/study4 (3 seeds, 10,000 frames): no better than algo=drlr for the deployed
+# policy on either task; a bundle of options to try, not a recommended method.
 name: drlr_qfilter
 gamma: 0.99                # discount factor (paper Appendix table)
 tau: 0.005                 # target-critic soft-update rate per gradient step (authors' code)
