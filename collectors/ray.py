@@ -12,12 +12,17 @@ value (:class:`drlr.selection.ActionSelector`).
 the end; on a cluster, pass its address (``collector.address=auto`` on a cluster node, or
 ``ray://<head>:10001``). ``verify_weights: true`` hashes the policy on every worker after each
 weight update and stops the run if one differs from the learner's (:attr:`weight_checks`).
+``connect_timeout`` (seconds) is how long the learner waits for the workers to join the weight
+sync; TorchRL 0.14.1 fixes it at 60 s in ``torchrl.weight_update._ray._DIST_TIMEOUT``, which a
+loaded machine can exceed while the workers start, so drlr sets that module value (the
+learner's side of the rendezvous) before building the collector.
 """
 
 from __future__ import annotations
 
 import hashlib
 from collections.abc import Callable, Mapping
+from datetime import timedelta
 from typing import Any
 
 from torch import nn
@@ -70,6 +75,13 @@ class DrlrRayCollector(RayCollector):
             )
 
 
+def _set_connect_timeout(seconds: float) -> None:
+    """The learner's wait for the workers at the weight-sync rendezvous (see the module docstring)."""
+    from torchrl.weight_update import _ray as ray_sync
+
+    ray_sync._DIST_TIMEOUT = timedelta(seconds=seconds)
+
+
 def make_ray_collector(
     collector_cfg: Mapping[str, Any],
     env_fn: Callable[[], EnvBase],
@@ -90,6 +102,7 @@ def make_ray_collector(
             f"collector.frames_per_batch={fpb} does not split evenly across "
             f"collector.num_workers={workers}: use a multiple of {workers}"
         )
+    _set_connect_timeout(float(collector_cfg.get("connect_timeout", 300)))
     num_cpus = collector_cfg.get("num_cpus")
     init = {
         "address": collector_cfg.get("address"),

@@ -243,6 +243,7 @@ class CollectorConfig(_Group):
     kind: Choice("single", "multisync", "multiasync", "ray") = None
     num_workers: Size = None
     frames_per_batch: Int(2, what=" (TorchRL's collector crashes on one-frame batches)") = None
+    connect_timeout: PositiveRate = None
 
 
 class WandbConfig(_Group):

@@ -6,3 +6,4 @@ address: null            # null: start a local Ray cluster for the run; a cluste
 num_cpus: null           # CPUs of the local cluster (address: null); null = all cores
 cpus_per_worker: 1       # CPUs each remote collector reserves on the cluster
 verify_weights: false    # after each weight update, hash the policy on every worker; stop if one differs from the learner's
+connect_timeout: 300      # seconds the learner waits for the workers to join the weight sync (TorchRL's default, 60, is too short on a loaded machine)
