@@ -287,6 +287,11 @@ CASES = [
     _c("keep_zero", _train("checkpoint.keep=0"), "checkpoint.keep=0", ">= 1"),
     _c("frames_per_batch_one", _train("collector.frames_per_batch=1"), "frames_per_batch=1"),
     _c("workers_zero", _train("collector=multisync", "collector.num_workers=0"), "num_workers=0"),
+    _c(
+        "ray_connect_timeout",
+        _train("collector=ray", "collector.connect_timeout=0"),
+        "connect_timeout=0",
+    ),
     _c("beta_above_one", _train("replay.beta=1.5"), "replay.beta=1.5", "[0, 1]"),
     _c("alpha_negative", _train("replay.alpha=-0.1"), "replay.alpha=-0.1"),
     _c("storage_choice", _train("replay.storage=disk"), "replay.storage='disk'", "memmap"),
