@@ -182,12 +182,8 @@ def critic_values(
     Batched matmuls over the stacked ``params`` where the critic's structure allows
     (:func:`drlr.critic_ensemble.stacked_critic`), else ``vmap`` over parameter swaps.
     """
-    stacked = stacked_critic(critic)
-    if stacked is not None:
-        obs = obs_td.get("observation")
-        batch = obs.shape[:-1]
-        q = stacked(params, obs.reshape(-1, obs.shape[-1]), action.reshape(-1, action.shape[-1]))
-        return q.reshape(q.shape[0], *batch)
+    if stacked_critic(critic) is not None:
+        return ensemble_q(critic, params, obs_td.get("observation"), action)
     td = obs_td.copy()
     td.set(action_key, action)
 
@@ -208,11 +204,11 @@ def ensemble_q(
     """:func:`critic_values` from the observation tensor: ``[N, *batch]``, no TensorDict built
     when the critic's structure allows batched matmuls."""
     stacked = stacked_critic(critic)
-    if stacked is not None:
-        batch = obs.shape[:-1]
-        q = stacked(params, obs.reshape(-1, obs.shape[-1]), action.reshape(-1, action.shape[-1]))
-        return q.reshape(q.shape[0], *batch)
-    return critic_values(critic, params, TensorDict({obs_key: obs}, obs.shape[:-1]), action)
+    if stacked is None:
+        return critic_values(critic, params, TensorDict({obs_key: obs}, obs.shape[:-1]), action)
+    batch = obs.shape[:-1]
+    q = stacked(params, obs.reshape(-1, obs.shape[-1]), action.reshape(-1, action.shape[-1]))
+    return q.reshape(q.shape[0], *batch)
 
 
 _PLAIN_MODULES = (TensorDictModule, Actor)  # exactly these classes: no exploration-type behaviour
