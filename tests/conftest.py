@@ -5,6 +5,8 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
+import time
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
@@ -45,3 +47,19 @@ def pendulum_episodes():
     rollout = env.rollout(60, break_when_any_done=False)
     env.close()
     return [rollout[i * 20 : (i + 1) * 20] for i in range(3)]
+
+
+def wait_while_running(
+    proc: subprocess.Popen, condition: Callable[[], bool], timeout: float = 180, poll: float = 0.05
+) -> None:
+    """Poll ``condition`` while the ``drlr`` subprocess runs; fail the test if it ends first
+    (with its stderr, ``proc.stderr_path``) or the condition is not met within ``timeout`` s."""
+    deadline = time.monotonic() + timeout
+    while not condition():
+        if proc.poll() is not None:
+            stderr = proc.stderr_path.read_text()[-2000:]
+            pytest.fail(f"the run ended early ({proc.returncode}): {stderr}")
+        if time.monotonic() > deadline:
+            proc.kill()
+            pytest.fail("the run did not get there in time")
+        time.sleep(poll)

@@ -12,11 +12,11 @@ import os
 import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 import pytest
 import torch
+from conftest import wait_while_running
 from tensordict import TensorDict
 
 from drlr.checkpoint import load_state, write_manifest
@@ -70,14 +70,7 @@ def _kill_after_a_new_checkpoint(args: list[str], run_dir: Path, timeout: float 
     """Start the run, SIGKILL it as soon as a checkpoint newer than the current one appears."""
     before = checkpoint_frames(run_dir) or 0
     proc = _start(args)
-    deadline = time.monotonic() + timeout
-    while (checkpoint_frames(run_dir) or 0) <= before:
-        if proc.poll() is not None:
-            pytest.fail(f"the run ended before it was killed ({proc.returncode}): {_stderr(proc)}")
-        if time.monotonic() > deadline:
-            proc.kill()
-            pytest.fail("no new checkpoint in time")
-        time.sleep(0.02)
+    wait_while_running(proc, lambda: (checkpoint_frames(run_dir) or 0) > before, timeout, 0.02)
     proc.kill()
     proc.wait()
     assert (checkpoint_frames(run_dir) or 0) < TOTAL, "killed too late: the run was complete"

@@ -8,10 +8,10 @@ import signal
 import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 import pytest
+from conftest import wait_while_running
 
 from drlr.sweep import checkpoint_frames
 
@@ -48,17 +48,6 @@ def _finish(proc: subprocess.Popen, timeout: float = 120) -> str:
     return proc.stderr_path.read_text()
 
 
-def _wait_for(proc: subprocess.Popen, condition, timeout: float = 180) -> None:
-    deadline = time.monotonic() + timeout
-    while not condition():
-        if proc.poll() is not None:
-            pytest.fail(f"the run ended early ({proc.returncode}): {_finish(proc)[-2000:]}")
-        if time.monotonic() > deadline:
-            proc.kill()
-            pytest.fail("the run did not get there in time")
-        time.sleep(0.05)
-
-
 def _steps(run_dir: Path, name: str) -> list[int]:
     path = run_dir / "metrics" / "scalars" / f"{name}.csv"
     return [int(float(line.split(",")[0])) for line in path.read_text().splitlines() if line]
@@ -70,7 +59,9 @@ def test_signal_writes_a_checkpoint_and_says_how_to_resume(tmp_path, sig):
     proc = _start(
         [*TINY, "total_frames=100000", "checkpoint.interval=100000", f"run_dir={run_dir}"]
     )
-    _wait_for(proc, lambda: (run_dir / "metrics" / "scalars" / "train" / "fps.csv").exists())
+    wait_while_running(
+        proc, lambda: (run_dir / "metrics" / "scalars" / "train" / "fps.csv").exists()
+    )
     proc.send_signal(sig)
     err = _finish(proc)
     lines = err.strip().splitlines()
@@ -85,13 +76,13 @@ def test_killed_and_stopped_run_resumes_on_the_same_schedule(tmp_path):
     run_dir = tmp_path / "run"
     total = 1500
     proc = _start([*TINY, f"total_frames={total}", f"run_dir={run_dir}"])
-    _wait_for(proc, lambda: (checkpoint_frames(run_dir) or 0) >= 400)
+    wait_while_running(proc, lambda: (checkpoint_frames(run_dir) or 0) >= 400)
     proc.kill()  # SIGKILL: the rows logged after the checkpoint are collected again on resume
     proc.wait()
     killed_at = checkpoint_frames(run_dir)
 
     proc = _start([f"resume={run_dir}"])
-    _wait_for(proc, lambda: (checkpoint_frames(run_dir) or 0) >= killed_at + 200)
+    wait_while_running(proc, lambda: (checkpoint_frames(run_dir) or 0) >= killed_at + 200)
     proc.send_signal(signal.SIGTERM)
     err = _finish(proc)
     assert proc.returncode == 128 + signal.SIGTERM and "stopped by SIGTERM" in err, err
@@ -142,7 +133,9 @@ def test_a_dead_collector_worker_stops_the_run_with_a_checkpoint(tmp_path):
     proc = _start(
         [*args, "total_frames=100000", "checkpoint.interval=100000", f"run_dir={run_dir}"]
     )
-    _wait_for(proc, lambda: (run_dir / "metrics" / "scalars" / "train" / "fps.csv").exists())
+    wait_while_running(
+        proc, lambda: (run_dir / "metrics" / "scalars" / "train" / "fps.csv").exists()
+    )
     workers = _spawned_workers(proc.pid)
     assert len(workers) == 2, workers
     os.kill(workers[1], signal.SIGKILL)
