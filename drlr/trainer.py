@@ -49,6 +49,7 @@ from drlr.hooks import (
 from drlr.loggers import drop_scalars_after, make_logger
 from drlr.losses import Algorithm, BuildContext, make_algorithm
 from drlr.reference_eval import log_reference_at_start
+from drlr.round_mean import RoundMean, RoundMeanLogHook
 from drlr.run_dirs import check_run_dir
 from drlr.selection import refresh_selector
 from drlr.stop_signals import StopOnSignal
@@ -250,11 +251,13 @@ class TrainingRun:
         )
         if self.resume_state is None:
             self.logger.log_hparams(plain(cfg))
+        round_mean = RoundMean()
         self.stepper = AlgorithmStepper(
             self.algorithm,
             self.sampler,
             cfg.algo.get("grad_clip"),
             bool(cfg.algo.get("demos_in_loss", False)),
+            round_mean=round_mean,
         )
         fpb = int(cfg.collector.frames_per_batch)
         self.trainer = Trainer(
@@ -271,6 +274,7 @@ class TrainingRun:
         )
         self.trainer.collected_frames = done
         ReplayHook(self.replay, self.sampler).register(self.trainer)
+        RoundMeanLogHook(round_mean).register(self.trainer)
         self.collection_log = CollectionLogHook(
             self.replay, bool(cfg.env.get("success_on_termination", False))
         )

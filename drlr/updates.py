@@ -6,10 +6,14 @@ that reads them steps, e.g. TD3's delayed actor, and reported at their last valu
 has come steps on the sum of its loss terms (one backward pass, per-group gradient-norm clipping),
 the ``td_error`` priorities of the online rows are written back, and the target networks are
 soft-updated (``Algorithm.tau``). Non-finite losses are flagged without a host sync and checked
-once per update round by :meth:`AlgorithmStepper.check_finite`.
+once per update round by :meth:`AlgorithmStepper.check_finite`. In a training run the step's
+scalars go to a :class:`~drlr.round_mean.RoundMean` (the round's means in one packed tensor)
+instead of TorchRL's per-key averaging.
 """
 
 from __future__ import annotations
+
+from typing import TYPE_CHECKING
 
 import torch
 from tensordict import TensorDict, TensorDictBase
@@ -18,6 +22,9 @@ from torchrl.trainers import OptimizationStepper, Trainer
 from drlr import DrlrError
 from drlr.data import MixedSampler
 from drlr.losses import Algorithm
+
+if TYPE_CHECKING:
+    from drlr.round_mean import RoundMean
 
 
 class AlgorithmStepper(OptimizationStepper):
@@ -31,6 +38,7 @@ class AlgorithmStepper(OptimizationStepper):
         sampler: MixedSampler,
         grad_clip: float | None,
         demos_in_loss: bool,
+        round_mean: RoundMean | None = None,
     ) -> None:
         self.algorithm = algorithm
         self.sampler = sampler
@@ -39,7 +47,8 @@ class AlgorithmStepper(OptimizationStepper):
         self.target_updater = algorithm.target_updater
         self.optimizer_step_count = 0
         self._finite = torch.ones((), dtype=torch.bool)
-        self._last_actor_terms = TensorDict({}, [])
+        self._last_actor_terms: dict[str, torch.Tensor] = {}
+        self.round_mean = round_mean
 
     def _loss_batch(self, batch: TensorDictBase) -> TensorDictBase:
         no_demo_rows = not self.sampler.demo_batch_size
@@ -53,6 +62,15 @@ class AlgorithmStepper(OptimizationStepper):
         return bool(keys) and not {k for g in active for k in g.loss_keys}.intersection(keys)
 
     def step(self, trainer: Trainer, sub_batch: TensorDictBase) -> TensorDictBase:
+        """One gradient step; returns its detached scalars (loss terms, diagnostics, gradient
+        norms), or, with ``round_mean``, folds them into it and returns an empty TensorDict."""
+        scalars = self._update(sub_batch)
+        if self.round_mean is not None:
+            self.round_mean.add(scalars)
+            return TensorDict()
+        return TensorDict({k: v.detach() for k, v in scalars.items()}, [])
+
+    def _update(self, sub_batch: TensorDictBase) -> dict[str, torch.Tensor]:
         batch = self._loss_batch(sub_batch)
         active = [
             g
@@ -70,11 +88,11 @@ class AlgorithmStepper(OptimizationStepper):
         total = sum(losses[k] for g in active for k in g.loss_keys)
         total.backward()
         self._finite = self._finite & torch.isfinite(total.detach())
-        out = {}
+        grad_norms = {}
         for name, group in self.algorithm.optimizers.items():
             if group in active:
                 if self.grad_clip:
-                    out[f"grad_norm_{name}"] = torch.nn.utils.clip_grad_norm_(
+                    grad_norms[f"grad_norm_{name}"] = torch.nn.utils.clip_grad_norm_(
                         group.params, self.grad_clip
                     )
                 group.optimizer.step()
@@ -83,14 +101,21 @@ class AlgorithmStepper(OptimizationStepper):
         self.target_updater.step()
         self.sampler.update_priority(batch)
         self.optimizer_step_count += 1
-        detached = losses.detach().exclude(*[k for k, v in losses.items() if v.ndim > 0])
+        return self._scalars(losses, grad_norms, skipped)
+
+    def _scalars(
+        self, losses: TensorDictBase, grad_norms: dict, skipped: bool
+    ) -> dict[str, torch.Tensor]:
+        """The step's 0-d entries; on a step whose actor terms were not computed, their last
+        computed values."""
+        scalars = {k: v for k, v in losses.items() if isinstance(v, torch.Tensor) and v.ndim == 0}
         actor_keys = getattr(self.algorithm.loss, "actor_output_keys", ())
-        if skipped:  # the actor terms were not computed: report their last values
-            detached.update(self._last_actor_terms)
+        if skipped:
+            scalars.update(self._last_actor_terms)
         else:
-            self._last_actor_terms = detached.select(*actor_keys, strict=False).clone()
-        detached.update(TensorDict(out, []))
-        return detached
+            self._last_actor_terms = {k: scalars[k].detach() for k in actor_keys if k in scalars}
+        scalars.update(grad_norms)
+        return scalars
 
     def check_finite(self, frames: int) -> None:
         """Raise if any loss since the last check was NaN or infinite."""
