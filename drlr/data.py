@@ -42,6 +42,7 @@ from torchrl.data import (
 from drlr import DrlrError
 from drlr.envs.gym_obs import Layout, describe, flatten_arrays, layout_names
 from drlr.safe_io import check_minari_metadata, load_pt
+from drlr.uniform_rows import mixed_uniform_rows, reads_uniform_rows, uniform_rows
 
 TRANSITION_KEYS: tuple[Any, ...] = (
     "observation",
@@ -677,8 +678,17 @@ class MixedSampler:
         self.online, self.demos = online, demos
         self.batch_size, self.demo_batch_size = int(batch_size), int(demo_batch_size)
         self._prioritized = is_prioritized(online)
+        self._uniform = reads_uniform_rows(online) and (
+            not self.demo_batch_size or reads_uniform_rows(demos)
+        )
 
     def sample(self) -> TensorDictBase:
+        if self._uniform:  # the same rows, read from the storages' tensors (drlr.uniform_rows)
+            if not self.demo_batch_size:
+                return uniform_rows(self.online, self.batch_size)
+            return mixed_uniform_rows(
+                self.online, self.batch_size, self.demos, self.demo_batch_size
+            )
         batch = self.online.sample(self.batch_size)
         if not self.demo_batch_size:
             return batch
