@@ -327,6 +327,26 @@ class ActionSelector(TensorDictModuleBase):
     def _mu(self, obs: torch.Tensor) -> torch.Tensor:
         return reference_action(self.reference, obs, self.observation_key, self.action_key)
 
+    def _pi(self, flat: TensorDictBase, obs: torch.Tensor) -> torch.Tensor:
+        """pi's action: under random exploration, for drlr's tanh-Gaussian actor, drawn from its
+        network's loc and scale (:meth:`~drlr.losses.tanh_gaussian.TanhGaussianHead.sample`: the
+        same numbers as TorchRL's ``rsample``, without the distribution); else through the
+        policy module."""
+        if exploration_type() is ExplorationType.RANDOM:
+            head = self._pi_head()
+            if head is not None:
+                return head.sample(obs)
+        return self.rl_policy(flat.copy()).get(self.action_key)
+
+    def _pi_head(self):
+        from drlr.losses.tanh_gaussian import TanhGaussianHead  # drlr.losses imports this module
+
+        cached = self.__dict__.get("_pi_head_cache")
+        if cached is None or cached[0] is not self.rl_policy:
+            cached = (self.rl_policy, TanhGaussianHead.of(self.rl_policy, self.observation_key))
+            self.__dict__["_pi_head_cache"] = cached
+        return cached[1]
+
     def _demo_batch_value(self, heads: torch.Tensor | None) -> torch.Tensor:
         """Q'(s'_j, mu(s'_j)) on ``compare_batch_size`` demo states drawn now ``[M]``."""
         idx = torch.randint(
@@ -362,8 +382,8 @@ class ActionSelector(TensorDictModuleBase):
     @torch.no_grad()
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         flat = tensordict.select(*self.in_keys).reshape(-1)
-        a_rl = self.rl_policy(flat.copy()).get(self.action_key)
         obs = flat.get(self.observation_key)
+        a_rl = self._pi(flat, obs)
         n_params = self.critic_params.batch_size[0]
         heads = random_heads(n_params, self.num_min, obs.device)
         q_rl = self._q(obs, a_rl, heads)

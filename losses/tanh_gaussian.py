@@ -73,12 +73,22 @@ class TanhGaussianHead:
         high = torch.as_tensor(kwargs.get("high", 1.0), dtype=torch.get_default_dtype())
         return cls(params_module.module, low, high)
 
-    def __call__(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        loc, scale = self.net(obs)  # TorchRL's operations, in TorchRL's order (autograd sums alike)
-        u = loc + torch.randn_like(loc) * scale
+    def _squash(self, u: torch.Tensor) -> torch.Tensor:
         action = safetanh_noeps(u)
         if self.affine:
             action = self.center.to(u.device) + self.half.to(u.device) * action
+        return action
+
+    def sample(self, obs: torch.Tensor) -> torch.Tensor:
+        """The action alone (acting under random exploration: TorchRL's ``rsample``, the same
+        random draw, no log-prob)."""
+        loc, scale = self.net(obs)
+        return self._squash(loc + torch.randn_like(loc) * scale)
+
+    def __call__(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        loc, scale = self.net(obs)  # TorchRL's operations, in TorchRL's order (autograd sums alike)
+        u = loc + torch.randn_like(loc) * scale
+        action = self._squash(u)
         log_normal = -((u - loc) ** 2) / (2 * scale**2) - scale.log() - LOG_SQRT_2PI
         log_det = 2 * (LOG2 - u - F.softplus(-2 * u))
         if self.affine:

@@ -9,12 +9,14 @@ import torch
 from tensordict import TensorDict
 from torch import nn
 from torchrl.data import Bounded
+from torchrl.envs.utils import ExplorationType, set_exploration_type
 from torchrl.objectives import SACLoss, ValueEstimators
 from torchrl.objectives.sac import compute_rsample_log_prob
 
 from drlr.losses import DRLRLoss
 from drlr.losses.tanh_gaussian import TanhGaussianHead
-from drlr.nets import make_critic, make_sac_actor
+from drlr.nets import make_critic, make_deterministic_actor, make_sac_actor
+from drlr.selection import ActionSelector
 
 
 def _grads(module: nn.Module) -> torch.Tensor:
@@ -40,6 +42,39 @@ def test_head_is_bitwise_torchrl_tanh_normal(low, high, dim):
     for torchrl_value, head_value in zip(*out, strict=True):
         assert torch.equal(torchrl_value, head_value)
     assert out[0][2].abs().sum() > 0
+
+
+@pytest.mark.parametrize("low,high,dim", [(-1.0, 1.0, 3), (-2.0, 3.0, 4)])
+def test_acting_sample_is_torchrls_random_action(low, high, dim):
+    """The selector acts with head.sample under random exploration: TorchRL's action, bitwise."""
+    spec = Bounded(low * torch.ones(dim), high * torch.ones(dim), (dim,))
+    actor = make_sac_actor(5, spec)
+    obs = 3 * torch.randn(16, 5)
+    with torch.no_grad(), set_exploration_type(ExplorationType.RANDOM):
+        torch.manual_seed(1)
+        want = actor(TensorDict({"observation": obs}, [16]))["action"]
+        torch.manual_seed(1)
+        got = TanhGaussianHead.of(actor).sample(obs)
+    assert torch.equal(got, want)
+
+
+def test_selector_acts_as_through_the_policy_module():
+    spec = Bounded(-torch.ones(2), torch.ones(2), (2,))
+    actor, reference = make_sac_actor(5, spec), make_deterministic_actor(5, spec)
+    loss = DRLRLoss(actor, make_critic(5, 2), reference, demo_states=torch.randn(30, 5))
+    selector = ActionSelector(
+        actor, reference, loss.qvalue_network, loss.target_qvalue_network_params,
+        torch.randn(30, 5), compare_batch_size=8, mode="rl",
+    )
+    td = TensorDict({"observation": torch.randn(4, 5)}, [4])
+    out = []
+    for lean in (True, False):
+        selector.__dict__["_pi_head_cache"] = None if lean else (actor, None)
+        with set_exploration_type(ExplorationType.RANDOM):
+            torch.manual_seed(2)
+            out.append(selector(td.clone())["action"])
+    assert selector.__dict__["_pi_head_cache"][1] is None
+    assert torch.equal(out[0], out[1])
 
 
 def test_other_actors_keep_torchrl_path():
