@@ -303,8 +303,19 @@ class BootstrapSelectionMixin:
     def _target_q(
         self, obs: torch.Tensor, action: torch.Tensor, heads: torch.Tensor | None
     ) -> torch.Tensor:
-        """Q'(s, a): min over the twin heads, or over the random pair ``heads`` of an ensemble."""
-        return min_over_heads(self._target_q_all(obs, action), self.num_min, heads)
+        """Q'(s, a): min over the twin heads, or over the random pair ``heads`` of an ensemble.
+
+        Only the heads in ``heads`` are evaluated (RLPD's 10 critics: 2 of them, not 10 then a
+        selection; the same numbers, each member's product is computed alone).
+        """
+        params = self.target_qvalue_network_params
+        n = params.batch_size[0]
+        if heads is None and n > self.num_min:
+            heads = random_heads(n, self.num_min, obs.device)
+        if heads is not None:
+            params = params[heads]
+        keys = self.tensor_keys
+        return ensemble_q(self.qvalue_network, params, obs, action, keys.observation).min(0)[0]
 
     def _mu(self, obs: torch.Tensor) -> torch.Tensor:
         keys = self.tensor_keys
@@ -350,9 +361,12 @@ class BootstrapSelectionMixin:
         """
         n_heads = self.target_qvalue_network_params.batch_size[0]
         heads = random_heads(n_heads, self.num_min, next_obs.device)
-        q_rl_all = self._target_q_all(next_obs, a_rl)
-        q_rl = min_over_heads(q_rl_all, self.num_min, heads)
         online = self._online_weight(tensordict)
+        if self.rule == "none" or self.rule in DEMO_RULES:
+            q_rl = self._target_q(next_obs, a_rl, heads)
+        else:
+            q_rl_all = self._target_q_all(next_obs, a_rl)
+            q_rl = min_over_heads(q_rl_all, self.num_min, heads)
         if self.rule == "none":
             self._record(q_rl, None, torch.zeros_like(q_rl, dtype=torch.bool), online)
             return q_rl

@@ -102,3 +102,28 @@ def test_same_seed_same_training_with_the_batched_critic(monkeypatch):
     start = _train_sac(monkeypatch, True, steps=0)
     assert fast.shape == slow.shape and (fast - start).abs().max() > 1e-3  # training moved them
     torch.testing.assert_close(fast, slow, rtol=1e-4, atol=1e-5)
+
+
+def test_target_value_evaluates_only_the_random_pair():
+    """RLPD's target: Q' of the 2 drawn heads alone equals the min over those heads of all 10."""
+    from torchrl.data import Bounded
+
+    from drlr.losses import DRLRLoss
+    from drlr.nets import make_sac_actor
+    from drlr.selection import min_over_heads
+
+    spec = Bounded(-torch.ones(2), torch.ones(2), (2,))
+    cfg = NetConfig(hidden=(64, 64), layer_norm=True)
+    loss = DRLRLoss(
+        make_sac_actor(4, spec), [make_critic(4, 2, cfg) for _ in range(10)], rule="none"
+    )
+    obs, action = torch.randn(32, 4), torch.rand(32, 2) * 2 - 1
+    for seed in range(5):
+        torch.manual_seed(seed)
+        heads = torch.randperm(10)[:2]
+        want = min_over_heads(loss._target_q_all(obs, action), 2, heads)
+        assert torch.equal(loss._target_q(obs, action, heads), want)
+    torch.manual_seed(0)
+    drawn = loss._target_q(obs, action, None)  # heads drawn inside, as min_over_heads does
+    torch.manual_seed(0)
+    assert torch.equal(drawn, min_over_heads(loss._target_q_all(obs, action), 2))
