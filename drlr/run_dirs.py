@@ -20,9 +20,13 @@ from drlr import DrlrError
 
 
 def default_run_dir(cfg: Any) -> Path:
-    """``runs/<env>-<algo>-s<seed>-<time>``: the run dir of a run given no ``run_dir``."""
+    """``runs/<env>-<algo>-s<seed>-<time>``: the run dir of a run given no ``run_dir``; names
+    made filesystem-safe (a gymnasium ``module:id`` env gives ``module_id``)."""
+    from drlr.sweep import safe_name
+
     stamp = f"{dt.datetime.now():%Y%m%d-%H%M%S}"
-    return Path(f"runs/{cfg.env.name}-{cfg.algo.name}-s{cfg.seed}-{stamp}")
+    env, algo = safe_name(str(cfg.env.name)) or "env", safe_name(str(cfg.algo.name)) or "algo"
+    return Path(f"runs/{env}-{algo}-s{cfg.seed}-{stamp}")
 
 
 def _existing_ancestor(path: Path) -> Path:

@@ -355,3 +355,13 @@ def test_reacher_expert_reaches_the_target():
         distances.append(float(np.linalg.norm(obs[8:10])))
     env.close()
     assert max(distances) < 0.01 and min(returns) > -8.0, (returns, distances)  # random: about -43
+
+
+def test_default_run_dir_of_a_module_id_has_no_colon():
+    from omegaconf import OmegaConf
+
+    from drlr.run_dirs import default_run_dir
+
+    cfg = OmegaConf.create({"env": {"name": "my_pkg.envs:Reach-v1"}, "algo": {"name": "sac"}, "seed": 3})
+    path = default_run_dir(cfg)
+    assert ":" not in str(path) and path.name.startswith("my_pkg.envs_Reach-v1-sac-s3-")
