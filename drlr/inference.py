@@ -34,7 +34,7 @@ def load_agent(
     obs_dim, action_spec = env.observation_spec["observation"].shape[-1], env.action_spec_unbatched
     env.close()
     demos = load_run_demos(cfg, obs_dim, action_spec)
-    reference = run_reference(cfg, run_dir, demos, obs_dim, action_spec)
+    reference = run_reference(cfg, run_dir, demos, obs_dim, action_spec, train_missing=False)
     algorithm = build_algorithm(cfg, obs_dim, action_spec, demos, reference)
     algorithm.loss.load_state_dict(state["loss"])
     algorithm.exploration_policy.load_state_dict(state["policy"])

@@ -119,8 +119,14 @@ def load_run_demos(cfg: DictConfig, obs_dim: int, action_shape: Any):
     return load_demos(resolve_demo_path(cfg), (obs_dim,), action_shape, layout, clip)
 
 
-def run_reference(cfg: DictConfig, run_dir: Path, demos, obs_dim: int, action_spec):
-    """Load the reference policy (config path, else the run's own), or train and save one."""
+def run_reference(
+    cfg: DictConfig, run_dir: Path, demos, obs_dim: int, action_spec, train_missing: bool = True
+):
+    """Load the reference policy (config path, else the run's own), or train and save one.
+
+    ``train_missing=False`` (loading a trained agent): a run without its reference is refused
+    instead, since a new reference would not be the one the agent was trained with.
+    """
     if not cfg.algo.get("uses_reference", False):
         return None
     from drlr import reference as ref
@@ -130,6 +136,11 @@ def run_reference(cfg: DictConfig, run_dir: Path, demos, obs_dim: int, action_sp
     path = cfg.reference.checkpoint or (own if own.exists() else None)
     if path:
         return ref.load_reference(path, obs_dim, action_spec, fingerprint=fp)
+    if not train_missing:
+        raise DrlrError(
+            f"{own} is missing: algo {cfg.algo.name!r} acts and learns with the reference policy "
+            "it was trained with; copy the run's reference.pt back (it is written at the start of training)"
+        )
     ref_cfg = ref.task_ref_config(plain(cfg.ref), plain(cfg.env))
     module = ref.train_reference(ref_cfg, demos, obs_dim, action_spec, seed=int(cfg.seed))
     ref.save_reference(own, module, ref_cfg, fp, obs_dim, action_spec)
@@ -161,8 +172,8 @@ class TrainingRun:
         self.action_spec = self.eval_env.action_spec_unbatched
         self.demos = load_run_demos(cfg, self.obs_dim, self.action_spec)
         self.run_dir = self._make_run_dir(resume)
-        self.reference = run_reference(
-            cfg, self.run_dir, self.demos, self.obs_dim, self.action_spec
+        self.reference = run_reference(  # a resumed run keeps the reference it started with
+            cfg, self.run_dir, self.demos, self.obs_dim, self.action_spec, resume is None
         )
         self.algorithm = build_algorithm(
             cfg, self.obs_dim, self.action_spec, self.demos, self.reference

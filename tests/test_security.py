@@ -240,3 +240,17 @@ def test_round_trip_train_checkpoint_resume_eval_is_bitwise(trained, tmp_path, c
     assert resumed.train()["frames"] == 300
     assert main(["eval", f"checkpoint={run}", "episodes=1"]) == 0
     assert "checkpoint at 300 frames" in capsys.readouterr().out
+
+
+def test_a_run_without_its_reference_is_refused_not_given_a_new_one(trained, tmp_path, capsys):
+    """eval, export and resume need the reference the agent was trained with: no silent retrain."""
+    run = _copy(trained, tmp_path)
+    (run / "reference.pt").unlink()
+    before = _snapshot(run)
+    for args in (
+        ["eval", f"checkpoint={run}", "episodes=1"],
+        ["train", f"resume={run}", "total_frames=300"],
+    ):
+        rc = main(args)
+        _one_error_line(capsys, rc, str(run / "reference.pt"), "is missing")
+        assert not (run / "reference.pt").exists() and _snapshot(run) == before, args
