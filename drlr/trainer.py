@@ -13,7 +13,6 @@ periodic checkpoint. :class:`TrainingRun` builds every part; :func:`train` is th
 
 from __future__ import annotations
 
-import datetime as dt
 import random
 from pathlib import Path
 from typing import Any
@@ -50,7 +49,7 @@ from drlr.loggers import drop_scalars_after, make_logger
 from drlr.losses import Algorithm, BuildContext, make_algorithm
 from drlr.reference_eval import log_reference_at_start
 from drlr.round_mean import RoundMean, RoundMeanLogHook
-from drlr.run_dirs import check_run_dir
+from drlr.run_dirs import check_run_dir, default_run_dir, remove_if_created
 from drlr.selection import refresh_selector
 from drlr.stop_signals import StopOnSignal
 from drlr.updates import AlgorithmStepper
@@ -171,7 +170,30 @@ class TrainingRun:
         self.obs_dim = self.eval_env.observation_spec["observation"].shape[-1]
         self.action_spec = self.eval_env.action_spec_unbatched
         self.demos = load_run_demos(cfg, self.obs_dim, self.action_spec)
-        self.run_dir = self._make_run_dir(resume)
+        target = Path(resume) if resume else Path(cfg.run_dir or default_run_dir(cfg))
+        existed = target.exists()
+        self.run_dir = self._make_run_dir(resume, target)
+        try:
+            self._build(resume)
+        except BaseException:  # a run that could not be built leaves no new run dir behind
+            self._close_partial()
+            remove_if_created(self.run_dir, existed)
+            raise
+
+    def _close_partial(self) -> None:
+        """Close what a failed build opened (best effort: the build's error is the one raised)."""
+        for close in (
+            getattr(getattr(self, "collector", None), "shutdown", None),
+            self.eval_env.close,
+        ):
+            if close is not None:
+                try:
+                    close()
+                except Exception:  # noqa: BLE001
+                    pass
+
+    def _build(self, resume: str | Path | None) -> None:
+        cfg = self.cfg
         self.reference = run_reference(  # a resumed run keeps the reference it started with
             cfg, self.run_dir, self.demos, self.obs_dim, self.action_spec, resume is None
         )
@@ -196,14 +218,9 @@ class TrainingRun:
 
     # ------------------------------------------------------------------------------------ parts
 
-    def _make_run_dir(self, resume: str | Path | None) -> Path:
+    def _make_run_dir(self, resume: str | Path | None, run_dir: Path) -> Path:
         if resume:
-            return Path(resume)
-        name = (
-            self.cfg.run_dir
-            or f"runs/{self.cfg.env.name}-{self.cfg.algo.name}-s{self.cfg.seed}-{dt.datetime.now():%Y%m%d-%H%M%S}"
-        )
-        run_dir = Path(name)
+            return run_dir
         check_run_dir(run_dir)  # a file, not writable, a run, other files: refused (one line)
         run_dir.mkdir(parents=True, exist_ok=True)
         OmegaConf.save(self.cfg, run_dir / "config.yaml")

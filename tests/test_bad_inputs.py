@@ -504,3 +504,19 @@ def test_clip_actions_clips_into_the_box_and_leaves_good_rows_alone(world):
     others[7] = False
     assert torch.equal(clipped["action"][others], good["action"][others])
     assert compose(["demos.clip_actions=true"]).demos.clip_actions is True
+
+
+def test_a_python_run_that_cannot_be_built_leaves_no_run_dir(world, tmp_path):
+    """TrainingRun from Python: a build refused after the run dir was made removes it again, so
+    the same run_dir works once the input is fixed (the CLI did this; the API left a husk)."""
+    from drlr import DrlrError
+    from drlr.trainer import TrainingRun
+
+    run_dir = tmp_path / "r"
+    base = [*TINY, "algo=drlr", f"demos.path={world.path('good_npz')}", f"run_dir={run_dir}"]
+    with pytest.raises(DrlrError, match="ref.pt"):
+        TrainingRun(compose([*base, f"reference.checkpoint={world.path('text_ref')}"]))
+    assert not run_dir.exists()
+    run = TrainingRun(compose([*base, "ref.steps=5", "reference.eval_episodes=0"]))
+    assert (run_dir / "reference.pt").exists()
+    run.collector.shutdown()
