@@ -2,7 +2,7 @@
 
 A policy is run for ``episodes`` complete episodes on a fresh, seeded environment under
 deterministic exploration (the SAC mean action; no TD3 noise). Success is read from the env's
-``success`` entry when it has one, else (``success_on_termination``) from ``terminated``; task
+``success`` entry at the episode's last step when it has one (as ``train/success`` counts it), else (``success_on_termination``) from ``terminated``; task
 metrics (``env.task_metrics``, e.g. ``fill_rate``) are averaged over episode ends. Videos are
 written as mp4 (imageio + ffmpeg) from the env's ``render()``. :func:`evaluate_policies` is the
 protocol every method shares: the RL policy alone (``rl``, what is deployed) and, for methods with
@@ -49,8 +49,8 @@ def _episode_metrics(
 ) -> dict[str, float]:
     nxt = rollout["next"]
     out = {"return": float(nxt["reward"].sum()), "episode_length": float(rollout.shape[-1])}
-    if "success" in nxt.keys():
-        out["success"] = float(nxt["success"].any())
+    if "success" in nxt.keys():  # the episode's last step, as train/success counts it
+        out["success"] = float(nxt["success"][-1].any())
     elif success_on_termination:
         out["success"] = float(nxt["terminated"][-1].any())
     for key in getattr(env, "task_metrics", ()):

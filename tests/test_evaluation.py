@@ -64,3 +64,25 @@ def test_every_policy_starts_from_the_same_states_and_lines_per_policy():
     lines = format_evaluations(logged)
     assert [line.split(":")[0] for line in lines] == ["rl", "hybrid"]
     assert f"return={rl['return']:.4g}" in lines[0] and f"return={hy['return']:.4g}" in lines[1]
+
+
+def test_train_and_eval_count_success_at_the_episode_end_alike():
+    """Success reached and lost again within an episode is a failure in both counts."""
+    from tensordict import TensorDict
+
+    from drlr.evaluation import _episode_metrics
+    from drlr.hooks import ended_success
+
+    def episode(flags):
+        n = len(flags)
+        done = torch.zeros(n, 1, dtype=torch.bool)
+        done[-1] = True
+        nxt = {"reward": torch.zeros(n, 1), "success": torch.tensor(flags).reshape(n, 1),
+               "done": done, "terminated": torch.zeros(n, 1, dtype=torch.bool)}
+        return TensorDict({"next": nxt}, [n])
+
+    for flags, want in (([0, 1, 1, 0], 0.0), ([0, 0, 1, 1], 1.0), ([1, 0, 0, 1], 1.0)):
+        ep = episode([bool(f) for f in flags])
+        assert _episode_metrics(ep, object(), False)["success"] == want
+        train = ended_success(ep, ep["next", "done"].reshape(-1), False)
+        assert train.float().tolist() == [want]
