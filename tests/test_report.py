@@ -178,3 +178,22 @@ def test_method_labels_keep_swept_algo_keys():
 
     common = ["total_frames=10000", "algo.utd=5", "eval.episodes=5"]
     assert method_label("drlr", label_overrides(common, cell)) == "drlr utd=5 bc_weight=1"
+
+
+def test_exported_runs_under_results_are_not_git_ignored():
+    """A study's `runs/` export is committed with its report; only the top-level `runs/` is not."""
+    import shutil
+    import subprocess
+
+    root = Path(__file__).resolve().parents[1]
+    if shutil.which("git") is None or not (root / ".git").exists():
+        pytest.skip("not a git checkout")
+    paths = [
+        "results/study9/runs/bucket_loading-drlr-s10/metrics/scalars/eval/rl/return.csv",
+        "results/study9/rlpd/runs/open_drawer/config.yaml",
+        "runs/bucket_loading-drlr-s10-20260101-000000/config.yaml",
+    ]
+    done = subprocess.run(
+        ["git", "check-ignore", "--no-index", *paths], cwd=root, capture_output=True, text=True
+    )
+    assert done.stdout.split() == [paths[2]]
