@@ -52,17 +52,7 @@ class StackedCritic:
         x = torch.cat([observation, action], -1)
         if x.ndim == 2:
             x = x.expand(n, *x.shape)
-        for kind, prefix, extra in self.layers:
-            if kind == "linear":
-                weight, bias = params.get((*prefix, "weight")), params.get((*prefix, "bias"))
-                x = torch.baddbmm(bias.unsqueeze(1), x, weight.transpose(1, 2))
-            elif kind == "layer_norm":
-                weight, bias = params.get((*prefix, "weight")), params.get((*prefix, "bias"))
-                x = torch.nn.functional.layer_norm(x, x.shape[-1:], eps=extra)
-                x = torch.addcmul(bias.unsqueeze(1), x, weight.unsqueeze(1))
-            else:
-                x = extra(x)
-        return x.squeeze(-1)
+        return run_stacked_layers(self.layers, params, x).squeeze(-1)
 
     def as_vmap(self, td_batched: bool) -> Callable[[TensorDictBase, TensorDictBase], TensorDict]:
         """A drop-in for TorchRL's ``_vmap_*`` critic functions (``in_dims`` (None, 0) or (0, 0)).
@@ -77,11 +67,56 @@ class StackedCritic:
         return call
 
 
-def _plan(module: nn.Module, prefix: tuple[str, ...]) -> list | None:
+def _chains(module: nn.Module) -> bool:
+    """Whether ``module`` applies its children in order to one input (``nn.Sequential``, TorchRL's
+    ``MLP``, drlr's LayerNorm MLP: the last two only concatenate several inputs first)."""
+    from torchrl.modules import MLP
+
+    from drlr.nets import LayerNormMLP
+
+    plain = isinstance(module, nn.Sequential) and type(module).forward is nn.Sequential.forward
+    return plain or isinstance(module, (MLP, LayerNormMLP))
+
+
+def run_stacked_layers(layers: list, params: TensorDictBase, x: torch.Tensor) -> torch.Tensor:
+    """``x`` ``[N, B, d]`` through the planned ``layers`` of N members at once (``params`` ``[N]``).
+
+    Kinds: ``linear`` (``baddbmm``), ``layer_norm`` (normalise, then the members' affine),
+    ``act`` (a parameter-free module), ``affine`` (``(x - shift) / scale`` or ``shift + scale *
+    f(x)`` from a member's buffers, see :func:`plan_layers`' ``extra_kinds``).
+    """
+    for kind, prefix, extra in layers:
+        if kind == "linear":
+            weight, bias = params.get((*prefix, "weight")), params.get((*prefix, "bias"))
+            x = torch.baddbmm(bias.unsqueeze(1), x, weight.transpose(1, 2))
+        elif kind == "layer_norm":
+            weight, bias = params.get((*prefix, "weight")), params.get((*prefix, "bias"))
+            x = torch.nn.functional.layer_norm(x, x.shape[-1:], eps=extra)
+            x = torch.addcmul(bias.unsqueeze(1), x, weight.unsqueeze(1))
+        elif kind == "act":
+            x = extra(x)
+        else:
+            x = extra(x, *(params.get((*prefix, name)).unsqueeze(1) for name in kind[1]))
+    return x
+
+
+def plan_layers(
+    module: nn.Module, prefix: tuple[str, ...], extra_kinds: dict | None = None
+) -> list | None:
+    """The layers of a sequence of ``nn.Linear``, ``nn.LayerNorm`` and parameter-free activations
+    (nested ``nn.Sequential`` flattened), or None when another module is in it.
+
+    ``extra_kinds`` maps a module class to ``(buffer names, fn)``: the layer computes
+    ``fn(x, *buffers)`` with each member's buffers (e.g. an input standardisation).
+    """
+    extra_kinds = extra_kinds or {}
     layers: list = []
     for name, layer in module.named_children():
         key = (*prefix, name)
-        if isinstance(layer, nn.Linear) and layer.bias is not None:
+        if type(layer) in extra_kinds:
+            names, fn = extra_kinds[type(layer)]
+            layers.append((("affine", tuple(names)), key, fn))
+        elif isinstance(layer, nn.Linear) and layer.bias is not None:
             layers.append(("linear", key, None))
         elif (
             isinstance(layer, nn.LayerNorm) and layer.elementwise_affine and layer.bias is not None
@@ -89,6 +124,11 @@ def _plan(module: nn.Module, prefix: tuple[str, ...]) -> list | None:
             layers.append(("layer_norm", key, layer.eps))
         elif isinstance(layer, _PARAMETER_FREE):
             layers.append(("act", key, layer))
+        elif _chains(layer):
+            inner = plan_layers(layer, key, extra_kinds)
+            if inner is None:
+                return None
+            layers += inner
         else:
             return None
     return layers
@@ -109,7 +149,7 @@ def stacked_critic(critic: TensorDictModuleBase) -> StackedCritic | None:
     layers = None
     ok_keys = list(getattr(critic, "in_keys", ())) == ["observation", "action"]
     if ok_keys and isinstance(module, nn.Sequential) and len(critic.out_keys) == 1:
-        layers = _plan(module, ("module",))
+        layers = plan_layers(module, ("module",))
     if not layers or layers[-1][0] != "linear":
         critic.__dict__[_NO_PLAN] = True
         return None

@@ -24,7 +24,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -638,10 +638,16 @@ def load_replay(replay: TensorDictPrioritizedReplayBuffer, path: str | os.PathLi
 class DemoStorage(TensorDictReplayBuffer):
     """A fixed buffer holding the demo transitions (uniform sampling, never overwritten)."""
 
-    def __init__(self, demos: TensorDictBase) -> None:
+    def __init__(
+        self, demos: TensorDictBase, extra: Mapping[Any, torch.Tensor] | None = None
+    ) -> None:
+        """``extra``: entries stored with the transitions, one row per transition (e.g. the
+        reference's actions of :mod:`drlr.reference_actions`)."""
         super().__init__(storage=LazyTensorStorage(max(1, demos.shape[0])))
         self.demos = demos.select(*TRANSITION_KEYS, strict=False)
         self.demos.set("is_demo", torch.ones(demos.shape[0], 1, dtype=torch.bool))
+        for key, value in (extra or {}).items():
+            self.demos.set(key, value)
         self.extend(self.demos)
 
     @property

@@ -45,13 +45,25 @@ ACTING_KEYS = {
 
 
 class ReplayHook(StatelessHook):
-    """Online replay writes and mixed-batch sampling."""
+    """Online replay writes and mixed-batch sampling.
 
-    def __init__(self, replay: TensorDictPrioritizedReplayBuffer, sampler: MixedSampler) -> None:
-        self.replay, self.sampler = replay, sampler
+    ``prepare`` (optional) completes the transitions before they are stored, e.g.
+    :class:`drlr.reference_actions.StoreReferenceActions`.
+    """
+
+    def __init__(
+        self,
+        replay: TensorDictPrioritizedReplayBuffer,
+        sampler: MixedSampler,
+        prepare: Callable[[TensorDictBase], TensorDictBase] | None = None,
+    ) -> None:
+        self.replay, self.sampler, self.prepare = replay, sampler, prepare
 
     def extend(self, batch: TensorDictBase) -> TensorDictBase:
-        self.replay.extend(as_transitions(batch))
+        transitions = as_transitions(batch)
+        if self.prepare is not None:
+            transitions = self.prepare(transitions)
+        self.replay.extend(transitions)
         return batch
 
     def sample(self, batch: TensorDictBase) -> TensorDictBase:

@@ -64,7 +64,7 @@ def mlp(in_features: int, out_features: int, cfg: NetConfig) -> nn.Module:
     )
 
 
-class _LayerNormMLP(nn.Sequential):
+class LayerNormMLP(nn.Sequential):
     """An ``nn.Sequential`` that, like TorchRL's ``MLP``, concatenates several inputs (s, a) first."""
 
     def forward(self, *inputs: torch.Tensor) -> torch.Tensor:
@@ -86,7 +86,7 @@ def _mlp_with_layer_norm(in_features: int, out_features: int, cfg: NetConfig) ->
             layers.append(nn.Dropout(cfg.dropout))
         width = h
     layers.append(nn.Linear(width, out_features))
-    return _LayerNormMLP(*layers)
+    return LayerNormMLP(*layers)
 
 
 def _action_bounds(action_spec: Bounded) -> tuple[torch.Tensor, torch.Tensor]:
@@ -111,7 +111,7 @@ def make_sac_actor(
     )
 
 
-class _ScaledTanh(nn.Module):
+class ScaledTanh(nn.Module):
     """Maps the network output to the action box [low, high] with tanh."""
 
     def __init__(self, low: torch.Tensor, high: torch.Tensor) -> None:
@@ -129,7 +129,7 @@ def make_deterministic_actor(
     """Deterministic policy mu(s) in the action box (TD3 actor, BC / TD3+BC reference policy)."""
     cfg = cfg or NetConfig()
     low, high = _action_bounds(action_spec)
-    net = nn.Sequential(mlp(obs_dim, action_spec.shape[-1], cfg), _ScaledTanh(low, high))
+    net = nn.Sequential(mlp(obs_dim, action_spec.shape[-1], cfg), ScaledTanh(low, high))
     return Actor(net, in_keys=[OBSERVATION_KEY], spec=action_spec)
 
 

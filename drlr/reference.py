@@ -29,7 +29,8 @@ from torchrl.objectives import SoftUpdate, TD3BCLoss, ValueEstimators
 
 from drlr import DrlrError
 from drlr.losses.factory import net_config
-from drlr.nets import make_critic, make_deterministic_actor
+from drlr.nets import ScaledTanh, make_critic, make_deterministic_actor
+from drlr.stacked_members import StackedMembers
 
 KINDS = ("bc", "td3bc")
 FORMAT = "drlr-reference-v1"
@@ -224,14 +225,35 @@ class Standardize(nn.Module):
         return (x - self.mean) / self.std
 
 
+_MEMBER_BUFFER_LAYERS = {
+    Standardize: (("mean", "std"), lambda x, mean, std: (x - mean) / std),
+    ScaledTanh: (("center", "half_range"), lambda x, c, h: c + h * torch.tanh(x)),
+}
+
+
 class EnsembleMean(nn.Module):
-    """mu(s) = mean_k mu_k(s) over independently trained members (each in the action box)."""
+    """mu(s) = mean_k mu_k(s) over independently trained members (each in the action box).
+
+    Without gradients (acting, the losses' frozen reference) the members run stacked, in one
+    batched pass (:class:`drlr.stacked_members.StackedMembers`); with gradients, traced or
+    compiled, one after the other.
+    """
 
     def __init__(self, members: list[nn.Module]) -> None:
         super().__init__()
         self.members = nn.ModuleList(members)
 
+    def _stacked_members(self) -> StackedMembers:
+        stacked = self.__dict__.get("_stacked_members_cache")
+        if stacked is None or stacked.members != list(self.members):
+            stacked = StackedMembers(self.members, _MEMBER_BUFFER_LAYERS)
+            self.__dict__["_stacked_members_cache"] = stacked
+        return stacked
+
     def forward(self, x: torch.Tensor) -> torch.Tensor:
+        stacked = self._stacked_members()
+        if stacked.usable():
+            return stacked(x)
         return torch.stack([m(x) for m in self.members], 0).mean(0)
 
 

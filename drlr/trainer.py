@@ -47,6 +47,12 @@ from drlr.hooks import (
 )
 from drlr.loggers import drop_scalars_after, make_logger
 from drlr.losses import Algorithm, BuildContext, make_algorithm
+from drlr.reference_actions import (
+    StoreReferenceActions,
+    demo_reference_actions,
+    holds_reference_actions,
+    stores_reference_actions,
+)
 from drlr.reference_eval import log_reference_at_start
 from drlr.round_mean import RoundMean, RoundMeanLogHook
 from drlr.run_dirs import check_run_dir, default_run_dir, remove_if_created
@@ -241,7 +247,16 @@ class TrainingRun:
             self.run_dir / "replay_scratch",
             storage=str(cfg.replay.get("storage", "memory")),
         )
-        self.demo_storage = None if self.demos is None else DemoStorage(self.demos)
+        loss = self.algorithm.loss
+        self.store_ref_actions = (
+            StoreReferenceActions(loss.reference) if stores_reference_actions(loss) else None
+        )
+        self.demo_storage = None
+        if self.demos is not None:
+            extra = None
+            if self.store_ref_actions is not None:
+                extra = demo_reference_actions(loss.reference, self.demos)
+            self.demo_storage = DemoStorage(self.demos, extra)
         if self.demo_storage is not None and prefill_size(cfg) and self.resume_state is None:
             self.replay.extend(self.demo_storage.demos[: prefill_size(cfg)].clone())
         self.sampler = MixedSampler(
@@ -301,7 +316,7 @@ class TrainingRun:
             save_trainer_file=None,
         )
         self.trainer.collected_frames = done
-        ReplayHook(self.replay, self.sampler).register(self.trainer)
+        ReplayHook(self.replay, self.sampler, self.store_ref_actions).register(self.trainer)
         RoundMeanLogHook(round_mean).register(self.trainer)
         self.collection_log = CollectionLogHook(
             self.replay, bool(cfg.env.get("success_on_termination", False))
@@ -433,6 +448,8 @@ class TrainingRun:
             self.eval_hook.load_state_dict(state["schedule"])
             self.trainer._last_log.update(state.get("trainer_log", {}))
         load_replay(self.replay, self.resume_ckpt / "replay")
+        if self.store_ref_actions is not None:  # a replay saved before the entry existed
+            self.store_ref_actions.enabled = holds_reference_actions(self.replay)
         resume_collector(self.collector, state, str(self.resume_ckpt))
         set_rng_state(state["rng"])
 

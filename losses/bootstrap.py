@@ -31,6 +31,7 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from drlr import DrlrError
 from drlr.critic_ensemble import stacked_critic
+from drlr.reference_actions import NEXT_REF_ACTION
 from drlr.selection import (
     DEMO_RULES,
     check_rule,
@@ -151,6 +152,7 @@ class BootstrapSelectionMixin:
         self.register_buffer("whitener", whitener, persistent=False)
         self._last_bootstrap: dict[str, torch.Tensor] = {}
         self._demo_next_obs: torch.Tensor | None = None  # set by _forward_mixed for one call
+        self._demo_next_mu: torch.Tensor | None = None  # their stored mu(s'), when the batch has it
         # Set by the trainer's stepper on gradient steps whose actor (and temperature) optimiser
         # does not step (TD3's delayed actor, UTD > 1): the actor terms are then not computed.
         self.skip_actor_terms = False
@@ -201,12 +203,14 @@ class BootstrapSelectionMixin:
         index (a host sync on a GPU, free on a CPU). With ``bc_weight > 0`` the Q-filtered BC
         term (:meth:`_bc_loss`) is added on every row of ``tensordict``.
         """
-        self._demo_next_obs = None
+        self._demo_next_obs = self._demo_next_mu = None
         online = self._online_weight(tensordict)
         mask = None if online is None else online.bool()
         if mask is not None and not bool(mask.all()):
             obs_key = ("next", self.tensor_keys.observation)
             self._demo_next_obs = tensordict.get(obs_key)[~mask]
+            stored = tensordict.get(NEXT_REF_ACTION, None)
+            self._demo_next_mu = None if stored is None else stored[~mask]
         split = not (self.demos_in_loss or self.demos_in_critic)
         if mask is not None and self._demo_next_obs is not None and split:
             rows = tensordict[mask]
@@ -215,7 +219,7 @@ class BootstrapSelectionMixin:
         try:
             out = base_forward(rows)
         finally:
-            self._demo_next_obs = None
+            self._demo_next_obs = self._demo_next_mu = None
             self.__dict__["_online_memo"] = None
         if mask is not None:
             priority = rows.get(self.tensor_keys.priority)
@@ -321,6 +325,13 @@ class BootstrapSelectionMixin:
         keys = self.tensor_keys
         return reference_action(self.reference, obs, keys.observation, keys.action)
 
+    def _mu_next(self, tensordict: TensorDictBase, next_obs: torch.Tensor) -> torch.Tensor:
+        """mu(s_{t+1}) of the rows: their stored ``("next", "ref_action")``
+        (:mod:`drlr.reference_actions`, written once when the transition was stored) where the
+        batch holds it, else computed."""
+        stored = tensordict.get(NEXT_REF_ACTION, None)
+        return self._mu(next_obs) if stored is None else stored
+
     def _demo_side(
         self, next_obs: torch.Tensor, heads, online: torch.Tensor | None
     ) -> torch.Tensor:
@@ -329,11 +340,15 @@ class BootstrapSelectionMixin:
         ``drlr_nearest``: the k demo states nearest to each next state (``[B, k]``); otherwise the
         demo rows' next states (split off by :meth:`_forward_mixed`, or the rows of this batch
         whose ``online`` weight is 0), else ``compare_batch_size`` states drawn from ``demo_states``.
+        mu(s'_j) is the demo rows' stored ``("next", "ref_action")`` where the batch holds it
+        (:mod:`drlr.reference_actions`), else computed.
         """
         if self.rule == "drlr_nearest":
             demo = nearest_demo_states(next_obs, self.demo_states, self.k, self.whitener)
         elif self._demo_next_obs is not None and self._demo_next_obs.shape[0]:
             demo = self._demo_next_obs
+            if self._demo_next_mu is not None:  # stored with the demo transitions
+                return self._target_q(demo, self._demo_next_mu, heads)
         elif online is not None and bool((online == 0).any()):
             demo = next_obs[online == 0]
         elif self.demo_states is not None and self.compare_batch_size > 0:
@@ -378,9 +393,9 @@ class BootstrapSelectionMixin:
             self._record(q_rl, q_ref_cmp, use_ref, online)
             if next_obs.device.type == "cpu" and not bool(use_ref.any()):
                 return q_rl
-            q_mu = self._target_q(next_obs, self._mu(next_obs), heads)
+            q_mu = self._target_q(next_obs, self._mu_next(tensordict, next_obs), heads)
             return torch.where(use_ref, q_mu, q_rl)
-        q_mu_all = self._target_q_all(next_obs, self._mu(next_obs))
+        q_mu_all = self._target_q_all(next_obs, self._mu_next(tensordict, next_obs))
         q_mu = min_over_heads(q_mu_all, self.num_min, heads)
         use_ref, q_ref_cmp = select_reference(self.rule, q_rl, q_mu, beta=self.beta)
         self._record(q_rl, q_ref_cmp, use_ref, online)

@@ -79,11 +79,12 @@ def _train(root: Path, name: str, *overrides: str) -> Path:
 
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory):
-    """Tiny DRLR, IBRL (twin critics: a deterministic target) and SAC runs on Pendulum."""
+    """Tiny DRLR (a 2-member reference ensemble), IBRL (twin critics: a deterministic target) and
+    SAC runs on Pendulum."""
     root = tmp_path_factory.mktemp("export")
     write_pendulum_demos(root / "demos.npz")
     return {
-        "drlr": _train(root, "drlr", "algo=drlr", *SMALL_DEMO_BATCHES),
+        "drlr": _train(root, "drlr", "algo=drlr", "ref.ensemble=2", *SMALL_DEMO_BATCHES),
         "ibrl": _train(root, "ibrl", "algo=ibrl", "algo.num_qvalue_nets=2", *SMALL_DEMO_BATCHES),
         "sac": _train(root, "sac", "algo=sac"),
     }
