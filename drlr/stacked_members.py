@@ -1,13 +1,13 @@
 """The mean of an ensemble of same-shaped networks, all members in one batched pass.
 
 A reference policy mu can be an ensemble (``ref.ensemble``, the drawer's default is 5 BC members;
-mu(s) = mean_k mu_k(s), :class:`drlr.reference.EnsembleMean`). Run member by member, on a CPU and
-for the small MLPs of this field, that costs five times the Python and kernel-launch overhead of
-one network: about 0.3 ms for one state at every env step, and 1.1 ms for 128 states, twice per
-DRLR update. :class:`StackedMembers` stacks the members' weights once (``[N, ...]`` per tensor) and
-evaluates them with ``torch.baddbmm``, as :mod:`drlr.critic_ensemble` does for critics: 5-6x less
-time for one state, about 25 % less for 128, and for the drawer's BC ensemble the same numbers as
-member by member (``tests/test_stacked_members.py``).
+mu(s) = mean_k mu_k(s), :class:`drlr.reference.EnsembleMean`). Run member by member on a CPU, one
+state costs the Python and kernel-launch overhead of every member, which the selector pays at
+every env step. :class:`StackedMembers` stacks the members' weights once (``[N, ...]`` per tensor)
+and evaluates them with ``torch.baddbmm``, as :mod:`drlr.critic_ensemble` does for critics: for
+the drawer's ensemble about half the time for one state, and a few per cent for 128 states, where
+the matrix work dominates. The values equal the member-by-member ones up to float rounding
+(``tests/test_stacked_members.py``).
 
 The stacked copy is rebuilt when any member's tensor changes (its in-place version counter or its
 storage), so training a member, or loading a checkpoint into one, is seen at the next call. It is
