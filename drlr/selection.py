@@ -379,6 +379,21 @@ class ActionSelector(TensorDictModuleBase):
             return self._q(obs, a_ref, heads)
         return None
 
+    def _select(self, obs, a_rl, q_rl, heads) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """``(use_ref, q_ref, action)`` of the rule. The ``drlr`` rules compare without mu's action
+        at ``obs``, so on a CPU it is computed only when some state takes it."""
+        greedy = exploration_type() not in (ExplorationType.RANDOM, None)
+        a_ref = None if self.rule in DEMO_RULES else self._mu(obs)
+        q_ref_side = self._reference_values(obs, a_ref, heads)
+        use_ref, q_ref = select_reference(
+            self.rule, q_rl, q_ref_side, beta=self.beta, greedy=greedy
+        )
+        if a_ref is None:
+            if obs.device.type == "cpu" and not bool(use_ref.any()):
+                return use_ref, q_ref, a_rl
+            a_ref = self._mu(obs)
+        return use_ref, q_ref, torch.where(use_ref.unsqueeze(-1), a_ref, a_rl)
+
     @torch.no_grad()
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         flat = tensordict.select(*self.in_keys).reshape(-1)
@@ -394,13 +409,7 @@ class ActionSelector(TensorDictModuleBase):
                 a_rl,
             )
         else:
-            a_ref = self._mu(obs)
-            greedy = exploration_type() not in (ExplorationType.RANDOM, None)
-            q_ref_side = self._reference_values(obs, a_ref, heads)
-            use_ref, q_ref = select_reference(
-                self.rule, q_rl, q_ref_side, beta=self.beta, greedy=greedy
-            )
-            action = torch.where(use_ref.unsqueeze(-1), a_ref, a_rl)
+            use_ref, q_ref, action = self._select(obs, a_rl, q_rl, heads)
         shape = tensordict.shape
         tensordict.set(self.action_key, action.reshape(*shape, action.shape[-1]))
         tensordict.set("ref_selected", use_ref.reshape(*shape, 1))

@@ -154,6 +154,18 @@ def test_selector_truth_table_and_out_keys():
     assert not out["ref_selected"].any() and out["action"].squeeze(-1).tolist() == [1.0] * 3
 
 
+@pytest.mark.parametrize(("demo_s0", "mu_calls_at_the_states"), [(0.0, 1), (-10.0, 0)])
+def test_drlr_selector_runs_mu_at_the_states_only_when_it_acts(demo_s0, mu_calls_at_the_states):
+    obs = torch.tensor([[0.0, 0.0], [1.0, 0.0], [-4.0, 0.0]])
+    sel = selector("drlr", demo=torch.full((4, 2), demo_s0))
+    sel.refresh_demo_value()  # the demo side, once per update round
+    rows = []
+    sel.reference.module.register_forward_hook(lambda m, args, out: rows.append(args[0].shape[0]))
+    out = sel(TensorDict({"observation": obs}, [3]))
+    assert rows.count(3) == mu_calls_at_the_states
+    assert out["ref_selected"].all() == bool(mu_calls_at_the_states)
+
+
 def test_selector_unbatched_and_nearest():
     demo = torch.tensor([[0.0, 0.0], [10.0, 0.0], [-10.0, 0.0]])
     sel = selector("drlr_nearest", rl=1.0, ref=2.0, demo=demo, k=1)
