@@ -118,6 +118,16 @@ def learning_curves(task: str, runs: Sequence[Run], path: Path) -> Path:
         ax.grid(alpha=0.3)
         if "success" in name:
             ax.set_ylim(-0.05, 1.05)
+        if not ax.lines:  # no method here acts with a selector (e.g. SAC, RLPD)
+            ax.text(
+                0.5,
+                0.5,
+                "no run has this curve",
+                transform=ax.transAxes,
+                ha="center",
+                va="center",
+                color="0.4",
+            )
     axes.flat[0].legend(fontsize=8)
     if axes.flat[1].lines:
         axes.flat[1].legend(fontsize=8)

@@ -197,3 +197,19 @@ def test_exported_runs_under_results_are_not_git_ignored():
         ["git", "check-ignore", "--no-index", *paths], cwd=root, capture_output=True, text=True
     )
     assert done.stdout.split() == [paths[2]]
+
+
+def test_curves_say_when_no_run_has_a_hybrid(tmp_path, monkeypatch):
+    """SAC or RLPD alone: the hybrid panels say that no run has the curve instead of staying blank."""
+    from drlr import report_figures
+
+    run = make_run(tmp_path / "runs", "drlr-10", "drlr", 10, 1.0, [0.0] * 4)
+    for path in (run / "metrics" / "scalars" / "eval" / "hybrid").glob("*.csv"):
+        path.unlink()
+    runs, _ = load_runs([tmp_path / "runs"])
+    figures = []
+    monkeypatch.setattr(report_figures, "_finish", lambda fig, path: figures.append(fig) or path)
+    report_figures.learning_curves("bucket_loading", runs, tmp_path / "curves.png")
+    texts = [[t.get_text() for t in ax.texts] for ax in figures[0].axes]
+    assert texts == [[], ["no run has this curve"], [], ["no run has this curve"]]
+    plt.close(figures[0])
