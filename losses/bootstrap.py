@@ -70,6 +70,15 @@ class SelectionKeys:
     observation: NestedKey = "observation"
 
 
+def _row_split(mask: torch.Tensor) -> tuple[slice | torch.Tensor, slice | torch.Tensor]:
+    """Indices of the True and the False rows of ``mask``: two slices when the True rows are a
+    prefix (a TensorDict slice is a view, a boolean index a copy), else the mask and its negation."""
+    k = int(mask.sum())
+    if bool(mask[:k].all()):
+        return slice(0, k), slice(k, None)
+    return mask, ~mask
+
+
 class BootstrapSelectionMixin:
     """Selection of the bootstrap action for a TorchRL SAC / TD3 loss (see the module docstring).
 
@@ -199,18 +208,20 @@ class BootstrapSelectionMixin:
         rows alone); their next states are kept for the ``drlr`` comparison. With
         ``demos_in_critic`` every row reaches the loss and the row weights (online mask) keep the
         actor and temperature terms on the online rows. The ``td_error`` priority is written
-        back for every row of ``tensordict`` (0 on split-off demo rows). The split is one boolean
-        index (a host sync on a GPU, free on a CPU). With ``bc_weight > 0`` the Q-filtered BC
-        term (:meth:`_bc_loss`) is added on every row of ``tensordict``.
+        back for every row of ``tensordict`` (0 on split-off demo rows). The split is a slice
+        when the online rows come first (drlr's mixed batches), else one boolean index (a host
+        sync on a GPU, free on a CPU). With ``bc_weight > 0`` the Q-filtered BC term
+        (:meth:`_bc_loss`) is added on every row of ``tensordict``.
         """
         self._demo_next_obs = self._demo_next_mu = None
         online = self._online_weight(tensordict)
         mask = None if online is None else online.bool()
         if mask is not None and not bool(mask.all()):
+            mask, demo_rows = _row_split(mask)
             obs_key = ("next", self.tensor_keys.observation)
-            self._demo_next_obs = tensordict.get(obs_key)[~mask]
+            self._demo_next_obs = tensordict.get(obs_key)[demo_rows]
             stored = tensordict.get(NEXT_REF_ACTION, None)
-            self._demo_next_mu = None if stored is None else stored[~mask]
+            self._demo_next_mu = None if stored is None else stored[demo_rows]
         split = not (self.demos_in_loss or self.demos_in_critic)
         if mask is not None and self._demo_next_obs is not None and split:
             rows = tensordict[mask]

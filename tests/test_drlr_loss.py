@@ -230,3 +230,17 @@ def test_prefilled_demo_transitions_in_replay_train_like_online_rows():
     changed["next", "reward"][4:] += 100.0  # rows of the demo storage (index -1) still do not train
     torch.manual_seed(5)
     assert torch.equal(loss(changed)["loss_qvalue"], outs[0]["loss_qvalue"])
+
+
+def test_row_split_is_a_slice_for_online_rows_first_else_the_mask():
+    from drlr.losses.bootstrap import _row_split
+
+    first = torch.tensor([True, True, True, False, False])
+    assert _row_split(first) == (slice(0, 3), slice(3, None))
+    mixed = torch.tensor([True, False, True, False, True])
+    keep, demo = _row_split(mixed)
+    assert torch.equal(keep, mixed) and torch.equal(demo, ~mixed)
+    x = torch.arange(5)
+    for mask in (first, mixed):  # the same rows either way
+        keep, demo = _row_split(mask)
+        assert torch.equal(x[keep], x[mask]) and torch.equal(x[demo], x[~mask])
