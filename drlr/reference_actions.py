@@ -74,6 +74,15 @@ class StoreReferenceActions:
         self.reference = reference
         self.enabled = True
 
+    @classmethod
+    def for_loss(cls, loss) -> StoreReferenceActions | None:
+        """The store of a loss that bootstraps with mu(s') (:func:`stores_reference_actions`)."""
+        return cls(loss.reference) if stores_reference_actions(loss) else None
+
+    def demo_entries(self, demos: TensorDictBase) -> dict:
+        """The demo storage's entry for ``demos`` (:func:`demo_reference_actions`)."""
+        return demo_reference_actions(self.reference, demos)
+
     def __call__(self, transitions: TensorDictBase) -> TensorDictBase:
         if self.enabled:
             obs = transitions.get(NEXT_OBS)

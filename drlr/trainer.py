@@ -47,12 +47,7 @@ from drlr.hooks import (
 )
 from drlr.loggers import drop_scalars_after, make_logger
 from drlr.losses import Algorithm, BuildContext, make_algorithm
-from drlr.reference_actions import (
-    StoreReferenceActions,
-    demo_reference_actions,
-    holds_reference_actions,
-    stores_reference_actions,
-)
+from drlr.reference_actions import StoreReferenceActions, holds_reference_actions
 from drlr.reference_eval import log_reference_at_start
 from drlr.round_mean import RoundMean, RoundMeanLogHook
 from drlr.run_dirs import check_run_dir, default_run_dir, remove_if_created
@@ -247,16 +242,10 @@ class TrainingRun:
             self.run_dir / "replay_scratch",
             storage=str(cfg.replay.get("storage", "memory")),
         )
-        loss = self.algorithm.loss
-        self.store_ref_actions = (
-            StoreReferenceActions(loss.reference) if stores_reference_actions(loss) else None
-        )
+        store = self.store_ref_actions = StoreReferenceActions.for_loss(self.algorithm.loss)
         self.demo_storage = None
         if self.demos is not None:
-            extra = None
-            if self.store_ref_actions is not None:
-                extra = demo_reference_actions(loss.reference, self.demos)
-            self.demo_storage = DemoStorage(self.demos, extra)
+            self.demo_storage = DemoStorage(self.demos, store and store.demo_entries(self.demos))
         if self.demo_storage is not None and prefill_size(cfg) and self.resume_state is None:
             self.replay.extend(self.demo_storage.demos[: prefill_size(cfg)].clone())
         self.sampler = MixedSampler(
