@@ -2,7 +2,8 @@
 
 A policy is run for ``episodes`` complete episodes on a fresh, seeded environment under
 deterministic exploration (the SAC mean action; no TD3 noise). Success is read from the env's
-``success`` entry at the episode's last step when it has one (as ``train/success`` counts it), else (``success_on_termination``) from ``terminated``; task
+``success`` entry at the episode's last step when it has one (as ``train/success`` counts it),
+else (``success_on_termination``) from ``terminated``; task
 metrics (``env.task_metrics``, e.g. ``fill_rate``) are averaged over episode ends. Videos are
 written as mp4 (imageio + ffmpeg) from the env's ``render()``. :func:`evaluate_policies` is the
 protocol every method shares: the RL policy alone (``rl``, what is deployed) and, for methods with
