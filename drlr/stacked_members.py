@@ -39,8 +39,13 @@ class StackedMembers:
         self.members = list(members)
         self.layers = plan_layers(self.members[0], (), extra_kinds) if self.members else None
         self._names = self._tensor_names() if self.layers else None
+        # each member's (layer module, tensor name) of every tensor the planned layers read
+        self._leaves = [
+            [(_leaf(m, prefix), name) for prefix, name in self._names or ()] for m in self.members
+        ]
+        if self._names and not _same_shapes(self._leaves):
+            self._names = None
         self._key: list | None = None
-        self._leaves: list | None = None
         self._params: dict[tuple[str, ...], torch.Tensor] = {}
 
     @property
@@ -48,21 +53,15 @@ class StackedMembers:
         """Whether the members' structure can be run stacked."""
         return self._names is not None
 
-    def _tensor_names(self) -> list[tuple[tuple[str, ...], str]] | None:
-        """``(layer path, tensor name)`` of every tensor the planned layers read, or None when the
-        members differ in their tensors' names or shapes."""
+    def _tensor_names(self) -> list[tuple[tuple[str, ...], str]]:
+        """``(layer path, tensor name)`` of every tensor the planned layers read."""
         names = []
         for kind, prefix, _ in self.layers:
             if kind in ("linear", "layer_norm"):
                 names += [(prefix, "weight"), (prefix, "bias")]
             elif kind != "act":
                 names += [(prefix, name) for name in kind[1]]
-        shapes = [[t.shape for t in self._member_tensors(m, names)] for m in self.members]
-        return names if all(s == shapes[0] for s in shapes) else None
-
-    @staticmethod
-    def _member_tensors(member: nn.Module, names) -> list[torch.Tensor]:
-        return [_tensor(_leaf(member, prefix), name) for prefix, name in names]
+        return names
 
     def usable(self) -> bool:
         """Whether this call may use the stacked copy: no gradient wanted, not traced or compiled."""
@@ -77,10 +76,6 @@ class StackedMembers:
     def _stacked(self) -> dict[tuple[str, ...], torch.Tensor]:
         """The stacked tensors ``[N, ...]`` by key, rebuilt when a member's tensor was replaced,
         moved or changed in place (its identity, storage or version counter)."""
-        if self._leaves is None:
-            self._leaves = [
-                [(_leaf(m, prefix), name) for prefix, name in self._names] for m in self.members
-            ]
         tensors = [[_tensor(leaf, name) for leaf, name in member] for member in self._leaves]
         key = [(id(t), t.data_ptr(), t._version) for member in tensors for t in member]
         if key != self._key:
@@ -109,3 +104,8 @@ def _leaf(member: nn.Module, prefix: tuple[str, ...]) -> nn.Module:
 def _tensor(module: nn.Module, name: str) -> torch.Tensor:
     tensor = module._parameters.get(name)
     return module._buffers[name] if tensor is None else tensor
+
+
+def _same_shapes(leaves: list[list[tuple[nn.Module, str]]]) -> bool:
+    shapes = [[_tensor(leaf, name).shape for leaf, name in member] for member in leaves]
+    return all(s == shapes[0] for s in shapes)
