@@ -11,6 +11,8 @@ CSV logger (``metrics/scalars/<name>.csv``, rows ``frames,value``). Each run get
 :func:`export_run` copies a run's small files (config, labels, the scalar CSVs) into a results
 folder; :func:`load_runs` reads such a folder exactly as it reads the original runs.
 Cells of a sweep's ``sweep.yaml`` without a complete run are returned as :class:`Pending`.
+A report may combine folders written at different times (an export with its ``pending.yaml``, and
+the sweep that later ran those cells): a cell counts once, as its complete run where one is read.
 """
 
 from __future__ import annotations
@@ -176,7 +178,40 @@ def _pending_cell(common: list[str], cell: dict[str, Any], run_dir: Path) -> Pen
 
 def load_runs(paths: Iterable[str | os.PathLike]) -> tuple[list[Run], list[Pending]]:
     """Every run under ``paths`` (sweep dirs, run dirs, folders holding either), and the pending
-    cells of the sweeps among them."""
+    cells of the sweeps among them, each cell (task, method, seed) once: a complete run replaces
+    the cell's partial runs and its pending entries; of a cell pending in several places, the
+    entry with the fewest frames left is kept. Two complete runs of one cell are an error (the
+    statistics would count that seed twice)."""
+    return reconcile(*_collect(paths))
+
+
+def _cell(item: Run | Pending) -> tuple[str, str, int]:
+    return item.task, item.method, item.seed
+
+
+def reconcile(runs: Sequence[Run], pending: Sequence[Pending]) -> tuple[list[Run], list[Pending]]:
+    """Each cell once (see :func:`load_runs`)."""
+    complete: dict[tuple[str, str, int], Run] = {}
+    for run in runs:
+        if run.complete and _cell(run) in complete:
+            first = complete[_cell(run)].path
+            raise DrlrError(
+                f"two complete runs of {run.task} / {run.method} / seed {run.seed}: {first} and "
+                f"{run.path}; pass only one of them"
+            )
+        if run.complete:
+            complete[_cell(run)] = run
+    kept = [r for r in runs if r.complete or _cell(r) not in complete]
+    left: dict[tuple[str, str, int], Pending] = {}
+    for p in pending:
+        if _cell(p) not in complete and (
+            _cell(p) not in left or p.frames_left < left[_cell(p)].frames_left
+        ):
+            left[_cell(p)] = p
+    return kept, list(left.values())
+
+
+def _collect(paths: Iterable[str | os.PathLike]) -> tuple[list[Run], list[Pending]]:
     runs: list[Run] = []
     pending: list[Pending] = []
     for raw in paths:
@@ -199,7 +234,7 @@ def load_runs(paths: Iterable[str | os.PathLike]) -> tuple[list[Run], list[Pendi
             inside = [q for q in found if not any(s in q.parents for s in sweeps)]
             if not inside:
                 raise DrlrError(f"{path}: holds no run (no config.yaml or {SWEEP_FILE} below it)")
-            r, p = load_runs(inside)
+            r, p = _collect(inside)
             runs, pending = runs + r, pending + p
             pending += read_pending(path)
     return runs, pending

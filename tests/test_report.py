@@ -213,3 +213,37 @@ def test_curves_say_when_no_run_has_a_hybrid(tmp_path, monkeypatch):
     texts = [[t.get_text() for t in ax.texts] for ax in figures[0].axes]
     assert texts == [[], ["no run has this curve"], [], ["no run has this curve"]]
     plt.close(figures[0])
+
+
+def test_a_cell_counts_once_across_an_export_and_the_sweep_that_ran_it_later(
+    study: Path, tmp_path: Path, capsys
+):
+    """An export lists drlr seed 14 as pending; a later sweep runs it: the report combining both
+    has five drlr seeds and only drlr_td3 pending, and the plan read twice still counts once."""
+    out = tmp_path / "first"
+    assert main(["report", str(study), f"out={out}", "export=true"]) == 0
+    later = tmp_path / "later"
+    make_run(later, "drlr-14", "drlr", 14, 3.0, [0.0, 0.0, 0.8, 1.0])
+    record = {
+        "common": ["env=bucket_loading", "total_frames=4000"],
+        "cells": [{"name": "drlr-14", "overrides": ["algo=drlr", "seed=14"]}],
+    }
+    (later / "sweep.yaml").write_text(yaml.safe_dump(record))
+    plan = tmp_path / "plan"  # the two cells of the first sweep that had not run, planned again
+    plan.mkdir()
+    cells = [
+        c
+        for c in yaml.safe_load((study / "sweep.yaml").read_text())["cells"]
+        if c["name"] in ("drlr-14", "drlr_td3-10")
+    ]
+    (plan / "sweep.yaml").write_text(yaml.safe_dump({**record, "cells": cells}))
+    runs, pending = load_runs([out / "runs", later, plan])
+    drlr_seeds = sorted(r.seed for r in runs if r.method == "drlr")
+    assert drlr_seeds == [10, 11, 12, 13, 14] and all(r.complete for r in runs)
+    assert [(p.method, p.seed) for p in pending] == [("drlr_td3", 10)]
+    # the exported runs and the sweep they came from: the same cells twice is refused
+    assert main(["report", str(out / "runs"), str(study), f"out={tmp_path / 'twice'}"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert (
+        len(err) == 1 and "two complete runs of bucket_loading (sparse) / drlr / seed 10" in err[0]
+    )
