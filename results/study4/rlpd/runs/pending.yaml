@@ -1,19 +1,3 @@
-- task: open_drawer (dense)
-  method: rlpd
-  seed: 11
-  frames_left: 10000
-  source: sweeps/study4-rlpd-pending/open_drawer-11
-  cost:
-  - 20
-  - 10
-- task: open_drawer (dense)
-  method: rlpd
-  seed: 12
-  frames_left: 10000
-  source: sweeps/study4-rlpd-pending/open_drawer-12
-  cost:
-  - 20
-  - 10
 - task: bucket_loading (sparse)
   method: rlpd
   seed: 11
