@@ -192,15 +192,14 @@ def _cell(item: Run | Pending) -> tuple[str, str, int]:
 def reconcile(runs: Sequence[Run], pending: Sequence[Pending]) -> tuple[list[Run], list[Pending]]:
     """Each cell once (see :func:`load_runs`)."""
     complete: dict[tuple[str, str, int], Run] = {}
-    for run in runs:
-        if run.complete and _cell(run) in complete:
+    for run in (r for r in runs if r.complete):
+        if _cell(run) in complete:
             first = complete[_cell(run)].path
             raise DrlrError(
                 f"two complete runs of {run.task} / {run.method} / seed {run.seed}: {first} and "
                 f"{run.path}; pass only one of them"
             )
-        if run.complete:
-            complete[_cell(run)] = run
+        complete[_cell(run)] = run
     kept = [r for r in runs if r.complete or _cell(r) not in complete]
     left: dict[tuple[str, str, int], Pending] = {}
     for p in pending:
