@@ -31,10 +31,11 @@ def seed_rows(seed: str = "10") -> list[dict[str, str]]:
     ones in ``rlpd/summary.csv``)."""
     rows: dict[tuple[str, str], dict[str, str]] = {}
     for path in SOURCES:
-        for row in csv.DictReader(open(path)):
-            if row["seed"] == seed:
-                rows[row["task"], row["method"]] = row
-    return sorted(rows.values(), key=lambda r: (r["task"], r["method"]), reverse=False)
+        with path.open() as f:
+            for row in csv.DictReader(f):
+                if row["seed"] == seed:
+                    rows[row["task"], row["method"]] = row
+    return [rows[k] for k in sorted(rows)]
 
 
 def cell(value: str, key: str) -> str:
