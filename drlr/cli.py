@@ -4,7 +4,8 @@
 
     drlr train [hydra overrides]                 train (default: SAC on Pendulum-v1, a few minutes)
     drlr train -m env=a,b algo=x,y seed=10,11    a sweep: every cell of the grid, one process per core
-    drlr eval checkpoint=<run dir> [episodes=N video=true policy=rl|hybrid allow_code=false]
+    drlr eval checkpoint=<run dir> [episodes=N video=true policy=rl|hybrid seed=N allow_code=false
+                                    reference.checkpoint=<file>]
     drlr convert checkpoint=<run dir you trust>  rewrite an older run's checkpoints in the safe form
     drlr demos record env=<task> n=10 [out=<dir> noise=0.1 quality=expert seed=0 env.<key>=...]
     drlr expert env=<task> [episodes=50 noise=0 seed=0 video=<file.mp4> env.<key>=...]
@@ -100,47 +101,13 @@ def _allow_code(args: Sequence[str]) -> tuple[bool, list[str]]:
 
 
 def _check_resumed_config(args: Sequence[str], allow_code: bool) -> None:
-    """``resume=<run>``: the run's saved config may import code only with allow_code=true."""
-    from pathlib import Path
-
-    from omegaconf import OmegaConf
-
-    from drlr.safe_io import require_code_allowed
+    """``resume=<run>``: the run's saved config may import code only with allow_code=true
+    (checked before composing, so nothing of it is resolved first)."""
+    from drlr.run_config import require_resume_code_allowed
 
     resume = next((a.split("=", 1)[1] for a in args if a.startswith("resume=")), None)
-    path = Path(resume) / "config.yaml" if resume else None
-    if path is not None and path.is_file():
-        saved = OmegaConf.to_container(OmegaConf.load(path), resolve=False)
-        require_code_allowed(saved, path, allow_code)
-
-
-def _open_run(cfg: Any, run_cls: Callable[..., Any]) -> Any:
-    """Build the run after checking its run dir; a refused build leaves no new run dir behind."""
-    from omegaconf import read_write
-
-    from drlr.run_dirs import check_run_dir, default_run_dir, remove_if_created
-
-    resume = cfg.get("resume")
-    if not resume and not cfg.run_dir:
-        with read_write(cfg):
-            cfg.run_dir = str(default_run_dir(cfg))
-    path = resume or cfg.run_dir
-    check_run_dir(path, resume=bool(resume))
-    existed = os.path.exists(path)
-    try:
-        return run_cls(cfg, resume=resume)
-    except DrlrError:
-        remove_if_created(path, existed)
-        raise
-    except OSError as exc:  # a write refused where the checks could not tell (e.g. root on sysfs)
-        inside = exc.filename and os.path.abspath(exc.filename).startswith(os.path.abspath(path))
-        if not inside:
-            raise
-        remove_if_created(path, existed)
-        key = "resume" if resume else "run_dir"
-        raise DrlrError(
-            f"{key}={path}: cannot write {exc.filename} ({exc.strerror}): choose a writable {key}"
-        ) from None
+    if resume:
+        require_resume_code_allowed(resume, allow_code)
 
 
 def cmd_train(args: Sequence[str]) -> int:
@@ -154,7 +121,7 @@ def cmd_train(args: Sequence[str]) -> int:
     allow_code, args = _allow_code(args)
     _check_resumed_config(args, allow_code)
     cfg = compose(args)
-    run = _open_run(cfg, TrainingRun)
+    run = TrainingRun(cfg, resume=cfg.get("resume"), allow_code=allow_code)
     print(f"drlr: run directory {run.run_dir}", flush=True)
     result = run.train()
     if result["stopped_by"]:
@@ -197,6 +164,7 @@ def cmd_eval(args: Sequence[str]) -> int:
             "policy": None,
             "seed": None,
             "allow_code": False,
+            "reference.checkpoint": None,  # a reference policy for a run without its own
         },
         "eval",
     )
@@ -212,6 +180,7 @@ def cmd_eval(args: Sequence[str]) -> int:
         opts["policy"],
         opts["seed"],
         allow_code=bool(opts["allow_code"]),
+        reference=opts["reference.checkpoint"],
     )
     print(f"drlr: checkpoint at {metrics.pop('frames')} frames, {opts['episodes']} episodes")
     for line in format_evaluations(metrics, prefix=""):

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import re
 from collections.abc import Sequence
-from pathlib import Path
 
 import yaml
 from omegaconf import DictConfig, OmegaConf, read_write
@@ -71,12 +70,9 @@ def compose(overrides: Sequence[str] = (), config_name: str = "train") -> DictCo
 
 
 def _resume_config(run_dir: str, overrides: list[str]) -> DictConfig:
-    path = Path(run_dir) / "config.yaml"
-    if not path.exists():
-        raise DrlrError(
-            f"resume={run_dir}: no config.yaml there; pass a run dir written by `drlr train`"
-        )
-    cfg = OmegaConf.load(path)
+    from drlr.run_config import read_run_config
+
+    cfg = read_run_config(run_dir)
     OmegaConf.set_struct(cfg, True)
     for override in overrides:
         key, sep, value = override.partition("=")

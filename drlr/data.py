@@ -477,6 +477,11 @@ def _npz_fields(source: str, arrays: dict[str, Any]) -> dict[str, torch.Tensor]:
     fields = [k for k in (*_NPZ_FIELDS, "next_observations") if k in arrays]
     checked = {k: _numeric(source, k, arrays[k]) for k in fields}
     n = checked["observations"].shape[0] if checked["observations"].ndim else 0
+    if n == 0:
+        raise DrlrError(
+            f"{source}: 'observations' has no rows: the file holds no transitions; record demos "
+            "with `drlr demos record` or pass another dataset"
+        )
     for k, v in checked.items():
         rows = v.shape[0] if v.ndim else 0
         if rows != n:

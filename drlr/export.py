@@ -20,7 +20,6 @@ import contextlib
 import io
 import logging
 import os
-import tempfile
 import time
 import warnings
 from collections.abc import Callable
@@ -38,6 +37,7 @@ from drlr.envs import make_base_env, observation_layout
 from drlr.export_inputs import FlattenInputs, Input, feed, observation_inputs, split_observation
 from drlr.export_nets import RLPolicyNet, deterministic_net, hybrid_net
 from drlr.inference import load_agent
+from drlr.output_files import atomic_output, check_output_file
 from drlr.trainer import plain
 
 FORMATS = ("onnx", "torchscript")
@@ -56,8 +56,11 @@ def export_policy(
     out: str,
     policy: str = "rl",
     allow_code: bool = False,
+    reference: str | None = None,
 ) -> dict[str, Any]:
     """Write the exported file to ``out`` and return what was checked and measured.
+
+    ``reference``: a reference policy file for a run without its own ``reference.pt``.
 
     Returns ``{"path", "format", "policy", "frames", "inputs" (descriptions), "act_dim",
     "n_check", "max_diff", "ref_chosen" (hybrid), "demo_value" (DRLR rules), "p50_us",
@@ -69,9 +72,10 @@ def export_policy(
         raise DrlrError(f"unknown policy={policy!r}: choose rl or hybrid")
     if not out:
         raise DrlrError("out=<file> is required (e.g. out=policy.onnx)")
+    check_output_file(out, f"policy.{'onnx' if fmt == 'onnx' else 'pt'}")
     if fmt == "onnx":
         _require_onnx()
-    algorithm, cfg, _, state = load_agent(checkpoint, allow_code)
+    algorithm, cfg, _, state = load_agent(checkpoint, allow_code, reference)
     policies = algorithm.extras.get("eval_policies", {"rl": algorithm.eval_policy})
     if policy not in policies:
         raise DrlrError(
@@ -163,12 +167,10 @@ def _write_checked(
     arrays: list[np.ndarray],
     expected: torch.Tensor,
 ) -> tuple[Path, Runner, dict[str, Any]]:
-    """Export to a temporary file next to ``out``, check it, then move it into place."""
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=out.parent, prefix=f".{out.name}.", suffix=".tmp")
-    os.close(fd)
+    """Export to a temporary file next to ``out``, check it, then move it into place (with the
+    umask's mode, :mod:`drlr.output_files`)."""
     examples = tuple(torch.from_numpy(a[:2]) for a in arrays)
-    try:
+    with atomic_output(out) as tmp:
         try:
             if fmt == "onnx":
                 write_onnx(net, examples, [i.name for i in inputs], outputs, tmp)
@@ -189,10 +191,6 @@ def _write_checked(
                 f"(> {TOLERANCE:g}) on {expected.shape[0]} real observations; nothing was "
                 "written: please report this with the run's config"
             )
-        os.replace(tmp, out)
-    finally:
-        if os.path.exists(tmp):
-            os.remove(tmp)
     runner = onnx_runner(out, inputs) if fmt == "onnx" else torchscript_runner(out)
     return out, runner, {"n_check": expected.shape[0], "max_diff": diff}
 

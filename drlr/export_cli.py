@@ -6,7 +6,14 @@ from collections.abc import Sequence
 
 from drlr import DrlrError
 
-DEFAULTS = {"checkpoint": None, "format": None, "policy": "rl", "out": None, "allow_code": False}
+DEFAULTS = {
+    "checkpoint": None,
+    "format": None,
+    "policy": "rl",
+    "out": None,
+    "allow_code": False,
+    "reference.checkpoint": None,  # a reference policy for a run without its own
+}
 
 
 def export_command(args: Sequence[str]) -> int:
@@ -24,6 +31,7 @@ def export_command(args: Sequence[str]) -> int:
         "" if opts["out"] is None else str(opts["out"]),
         str(opts["policy"]),
         allow_code=bool(opts["allow_code"]),
+        reference=opts["reference.checkpoint"],
     )
     loader = "onnxruntime" if info["format"] == "onnx" else "torch.jit.load"
     outputs = f"action [batch, {info['act_dim']}]"

@@ -18,17 +18,21 @@ from drlr.trainer import build_algorithm, load_run_demos, plain, run_reference, 
 
 
 def load_agent(
-    checkpoint: str | Path, allow_code: bool = False
+    checkpoint: str | Path, allow_code: bool = False, reference: str | Path | None = None
 ) -> tuple[Algorithm, Any, Path, dict[str, Any]]:
     """(algorithm with trained weights, config, checkpoint dir, saved state) of a checkpoint.
 
     A saved config that names code (``module:callable`` entries, imports) is refused unless
     ``allow_code`` (see docs/security.md): a run is data, opening it runs nothing of it.
+    ``reference``: a reference policy file to use instead of the run's (``reference.checkpoint=``);
+    a run without one is refused, never given a new one written into it.
     """
     ckpt = latest_checkpoint(checkpoint)
     state = load_state(ckpt)
     require_code_allowed(state["config"], ckpt / "state.pt", allow_code)
     cfg = OmegaConf.create(state["config"])
+    if reference:
+        cfg.reference.checkpoint = str(reference)
     run_dir = ckpt.parent.parent
     env = make_env(plain(cfg.env))
     obs_dim, action_spec = env.observation_spec["observation"].shape[-1], env.action_spec_unbatched
@@ -49,6 +53,7 @@ def evaluate_checkpoint(
     policy: str | None = None,
     seed: int | None = None,
     allow_code: bool = False,
+    reference: str | None = None,
 ) -> tuple[dict[str, Any], list[Path] | None]:
     """Evaluation metrics of a checkpoint (and the video path when ``video`` is set).
 
@@ -56,7 +61,7 @@ def evaluate_checkpoint(
     for methods with a reference; :func:`drlr.evaluation.evaluate_policies`), or only ``policy``.
     Returns ``{"frames": N, "<policy>/<metric>": value, ...}``.
     """
-    algorithm, cfg, ckpt, state = load_agent(checkpoint, allow_code)
+    algorithm, cfg, ckpt, state = load_agent(checkpoint, allow_code, reference)
     policies = algorithm.extras.get("eval_policies", {"rl": algorithm.eval_policy})
     if policy is not None:
         if policy not in policies:

@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import math
 import os
-import tempfile
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -30,6 +29,7 @@ from torchrl.objectives import SoftUpdate, TD3BCLoss, ValueEstimators
 from drlr import DrlrError
 from drlr.losses.factory import net_config
 from drlr.nets import ScaledTanh, make_critic, make_deterministic_actor
+from drlr.output_files import atomic_output
 from drlr.stacked_members import StackedMembers
 
 KINDS = ("bc", "td3bc")
@@ -340,9 +340,9 @@ def save_reference(
     obs_dim: int,
     action_spec: Bounded,
 ) -> Path:
-    """Write the checkpoint atomically (a temp file in the same folder, then rename)."""
+    """Write the checkpoint atomically (a temp file in the same folder, then rename; the
+    umask's mode, :mod:`drlr.output_files`)."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     payload = {
         "format": FORMAT,
         "ref_cfg": dict(ref_cfg),
@@ -352,14 +352,8 @@ def save_reference(
         "action_high": action_spec.space.high.detach().cpu().clone(),
         "state_dict": {k: v.detach().cpu() for k, v in module.state_dict().items()},
     }
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
-    os.close(fd)
-    try:
+    with atomic_output(path) as tmp:
         torch.save(payload, tmp)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.remove(tmp)
     return path
 
 

@@ -11,6 +11,7 @@ from drlr import DrlrError
 from drlr.config import compose
 from drlr.data import fingerprint, load_demos
 from drlr.envs import make_env, observation_layout
+from drlr.output_files import check_output_file
 from drlr.reference import save_reference, task_ref_config, train_reference
 from drlr.trainer import plain
 
@@ -22,6 +23,8 @@ def train_reference_command(opts: dict[str, Any], overrides: list[str]) -> tuple
     cfg = compose([f"env={opts['env']}", f"ref={opts['ref']}", *overrides])
     env_cfg = plain(cfg.env)
     ref_cfg = task_ref_config(plain(cfg.ref), env_cfg)
+    out = Path(opts["out"] or f"reference-{env_cfg['name']}-{ref_cfg['kind']}.pt")
+    check_output_file(out, "reference.pt")  # before training, not at the final rename
     env = make_env(env_cfg)
     obs_dim, action_spec = env.observation_spec["observation"].shape[-1], env.action_spec_unbatched
     env.close()
@@ -29,7 +32,6 @@ def train_reference_command(opts: dict[str, Any], overrides: list[str]) -> tuple
     clip = bool(opts.get("clip_actions"))
     demos = load_demos(opts["demos"], (obs_dim,), action_spec, layout, clip, "clip_actions=true")
     module = train_reference(ref_cfg, demos, obs_dim, action_spec, seed=int(opts["seed"]))
-    out = Path(opts["out"] or f"reference-{env_cfg['name']}-{ref_cfg['kind']}.pt")
     save_reference(out, module, ref_cfg, fingerprint(demos), obs_dim, action_spec)
     with torch.no_grad():
         mse = (

@@ -29,9 +29,11 @@ import numpy as np
 import yaml
 
 from drlr import DrlrError
-from drlr.sweep import SWEEP_FILE, cell_state, checkpoint_frames
+from drlr.sweep import SWEEP_FILE, cell_state, checkpoint_frames, load_record
+from drlr.yaml_files import read_yaml
 
 LABELS_FILE = "labels.yaml"
+EXPORT_FIX = "export the runs again (drlr report ... export=true) or restore the file from a copy"
 SKIP_LABEL_KEYS = ("env", "algo", "seed")
 
 
@@ -113,12 +115,10 @@ def read_scalars(run_dir: Path) -> dict[str, tuple[np.ndarray, np.ndarray]]:
 
 
 def read_run(run_dir: Path, cell_overrides: Sequence[str] | None = None) -> Run:
-    try:
-        config = yaml.safe_load((run_dir / "config.yaml").read_text()) or {}
-    except (OSError, yaml.YAMLError) as exc:
-        raise DrlrError(f"{run_dir}/config.yaml: cannot be read ({exc})") from exc
+    fix = "restore it from a copy of the run, or leave the run out of the report"
+    config = read_yaml(run_dir / "config.yaml", dict, "config keys", fix)
     labels_path = run_dir / LABELS_FILE
-    labels = yaml.safe_load(labels_path.read_text()) if labels_path.is_file() else {}
+    labels = read_yaml(labels_path, dict, "labels", EXPORT_FIX) if labels_path.is_file() else {}
     total = int(config.get("total_frames") or 0)
     complete = labels.get("complete")
     if complete is None:
@@ -145,7 +145,7 @@ def label_overrides(common: Sequence[str], cell_overrides: Sequence[str]) -> lis
 
 
 def _sweep_runs(sweep_dir: Path) -> tuple[list[Run], list[Pending]]:
-    record = yaml.safe_load((sweep_dir / SWEEP_FILE).read_text()) or {}
+    record = load_record(sweep_dir / SWEEP_FILE)
     runs, pending = [], []
     common = record.get("common", [])
     for cell in record.get("cells", []):
@@ -250,8 +250,13 @@ def write_pending(pending: Sequence[Pending], folder: Path) -> None:
 
 def read_pending(folder: Path) -> list[Pending]:
     path = folder / PENDING_FILE
-    rows = yaml.safe_load(path.read_text()) if path.is_file() else []
-    return [Pending(**dict(row, cost=tuple(row.get("cost") or (None, None)))) for row in rows or []]
+    rows = read_yaml(path, list, "pending cells", EXPORT_FIX) if path.is_file() else []
+    fields = set(Pending.__dataclass_fields__)
+    if not all(isinstance(row, dict) and fields - {"cost"} <= set(row) <= fields for row in rows):
+        raise DrlrError(
+            f"{path}: a row is not a pending cell ({', '.join(sorted(fields))}): {EXPORT_FIX}"
+        )
+    return [Pending(**dict(row, cost=tuple(row.get("cost") or (None, None)))) for row in rows]
 
 
 def export_run(run: Run, out: Path) -> Path:

@@ -5,7 +5,10 @@ under one), that cannot be written, that already holds a run (resume it instead)
 files without a checkpoint (a run stopped before its first checkpoint, or a folder of other
 files: reusing it would overwrite them). ``drlr train`` calls it before it builds anything and,
 when building the run fails with a :class:`~drlr.DrlrError`, removes the run dir it created
-(:func:`remove_if_created`), so a refused run leaves nothing behind.
+(:func:`remove_if_created`), so a refused run leaves nothing behind. :class:`drlr.trainer.TrainingRun`
+does both (:func:`prepare_run_dir` first), for the command line and the Python API alike; a
+write refused where the checks could not tell (root on a read-only sysfs) becomes one line too
+(:func:`write_refused`).
 """
 
 from __future__ import annotations
@@ -29,14 +32,15 @@ def default_run_dir(cfg: Any) -> Path:
     return Path(f"runs/{env}-{algo}-s{cfg.seed}-{stamp}")
 
 
-def _existing_ancestor(path: Path) -> Path:
+def existing_ancestor(path: Path) -> Path:
+    """``path`` or its nearest ancestor that exists (absolute)."""
     path = path.absolute()
     while not path.exists() and path != path.parent:
         path = path.parent
     return path
 
 
-def _writable(folder: Path) -> bool:
+def writable(folder: Path) -> bool:
     """Whether a file can be created in ``folder``: its permissions for this user and a
     read-only mount. Nothing is created to find out, so a refused command leaves even the
     folder's modification time unchanged."""
@@ -53,17 +57,17 @@ def check_run_dir(path: str | os.PathLike, resume: bool = False) -> None:
     key = "resume" if resume else "run_dir"
     if path.exists() and not path.is_dir():
         raise DrlrError(f"{key}={path} is a file, not a folder: choose another {key}")
-    base = _existing_ancestor(path)
+    base = existing_ancestor(path)
     if not base.is_dir():
         raise DrlrError(f"{key}={path}: {base} is a file, not a folder: choose another {key}")
-    if not _writable(base):
+    if not writable(base):
         raise DrlrError(
             f"{key}={path}: {base} is not writable: choose a writable {key}"
             + (" or copy the run somewhere writable and resume the copy" if resume else "")
         )
     if resume:
         ckpts = path / "checkpoints"
-        if ckpts.is_dir() and not _writable(ckpts):
+        if ckpts.is_dir() and not writable(ckpts):
             raise DrlrError(
                 f"resume={path}: {ckpts} is not writable: copy the run and resume the copy"
             )
@@ -79,6 +83,28 @@ def check_run_dir(path: str | os.PathLike, resume: bool = False) -> None:
             f"run_dir={path} holds files but no checkpoint (a run stopped before its first "
             "checkpoint, or other files): delete it or choose another run_dir"
         )
+
+
+def prepare_run_dir(cfg: Any, resume: str | os.PathLike | None) -> Path:
+    """The run's folder, checked (:func:`check_run_dir`): ``resume``, else ``cfg.run_dir``, else
+    :func:`default_run_dir`, which is then written into ``cfg`` (and its saved config.yaml)."""
+    from omegaconf import read_write
+
+    if not resume and not cfg.run_dir:
+        with read_write(cfg):
+            cfg.run_dir = str(default_run_dir(cfg))
+    path = Path(resume or cfg.run_dir)
+    check_run_dir(path, resume=bool(resume))
+    return path
+
+
+def write_refused(exc: BaseException, path: Path, resume: bool) -> DrlrError | None:
+    """One line for an ``OSError`` raised writing inside the run dir ``path``, else None."""
+    name = getattr(exc, "filename", None) if isinstance(exc, OSError) else None
+    if not name or not os.path.abspath(name).startswith(os.path.abspath(path)):
+        return None
+    key = "resume" if resume else "run_dir"
+    return DrlrError(f"{key}={path}: cannot write {name} ({exc.strerror}): choose a writable {key}")
 
 
 def remove_if_created(path: str | os.PathLike, existed: bool) -> None:

@@ -92,12 +92,17 @@ def check_minari_metadata(data_dir: str | os.PathLike) -> None:
     ``module:callable``: opening the dataset would run code it names.
     """
     path = Path(data_dir) / "metadata.json"
+    fix = "restore the file from a copy of the dataset or re-record it with `drlr demos record`"
     try:
         meta = json.loads(path.read_text())
     except (OSError, ValueError) as exc:
         raise DrlrError(
-            f"{path}: cannot read the dataset's metadata ({type(exc).__name__})"
+            f"{path}: cannot read the dataset's metadata ({type(exc).__name__}): {fix}"
         ) from exc
+    if not isinstance(meta, dict):
+        raise DrlrError(
+            f"{path}: the dataset's metadata is a JSON {type(meta).__name__}, expected an object: {fix}"
+        )
     missing = [k for k in ("observation_space", "action_space") if not isinstance(meta.get(k), str)]
     if missing:
         raise DrlrError(

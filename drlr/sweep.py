@@ -46,6 +46,7 @@ from typing import Any
 import yaml
 
 from drlr import DrlrError, __version__
+from drlr.yaml_files import read_yaml
 
 SWEEP_FILE = "sweep.yaml"
 # drlr's own sweep options (not passed to the cells), with the Hydra spellings accepted for them.
@@ -178,7 +179,7 @@ def write_record(sweep_dir: Path, grid: Grid, command: Sequence[str]) -> None:
     path = sweep_dir / SWEEP_FILE
     record: dict[str, Any]
     if path.exists():
-        record = yaml.safe_load(path.read_text()) or {}
+        record = load_record(path)
         if record.get("common") != grid.common:
             raise DrlrError(
                 f"{sweep_dir} holds a sweep with other common overrides ({' '.join(record.get('common') or []) or 'none'}); "
@@ -205,7 +206,26 @@ def read_record(sweep_dir: str | os.PathLike) -> dict[str, Any]:
     path = Path(sweep_dir) / SWEEP_FILE
     if not path.is_file():
         raise DrlrError(f"{sweep_dir}: no {SWEEP_FILE}; pass a dir written by `drlr train -m`")
-    return yaml.safe_load(path.read_text()) or {}
+    return load_record(path)
+
+
+RECORD_FIX = (
+    "it records the sweep's grid: restore it from a copy, or run the sweep into a new sweep.dir"
+)
+
+
+def load_record(path: Path) -> dict[str, Any]:
+    """A ``sweep.yaml``, checked: a mapping whose ``cells`` each have a name and overrides."""
+    record = read_yaml(path, dict, "the sweep's grid (common, cells)", RECORD_FIX)
+    cells = record.get("cells")
+    if not isinstance(cells, list) or not all(
+        isinstance(c, dict)
+        and isinstance(c.get("name"), str)
+        and isinstance(c.get("overrides"), list)
+        for c in cells
+    ):
+        raise DrlrError(f"{path}: 'cells' is not a list of cells (name, overrides): {RECORD_FIX}")
+    return record
 
 
 def _git_commit() -> str | None:
@@ -236,12 +256,14 @@ def total_frames(run_dir: Path) -> int | None:
     path = run_dir / "config.yaml"
     if not path.is_file():
         return None
-    return int((yaml.safe_load(path.read_text()) or {}).get("total_frames") or 0)
+    fix = "restore it from a copy, or delete the run's folder to train it again"
+    return int(read_yaml(path, dict, "config keys", fix).get("total_frames") or 0)
 
 
 def cell_state(run_dir: Path) -> str:
     """``complete`` | ``resume`` (a checkpoint short of total_frames) | ``fresh`` (nothing usable)."""
-    frames, total = checkpoint_frames(run_dir), total_frames(run_dir)
+    frames = checkpoint_frames(run_dir)
+    total = None if frames is None else total_frames(run_dir)
     if frames is None or total is None:
         return "fresh"
     return "complete" if frames >= total else "resume"
@@ -416,7 +438,7 @@ def run_sweep(args: Sequence[str], command: Sequence[str] = ()) -> int:
     grid = parse_grid(args)
     recorded = Path(grid.options["sweep.dir"] or default_sweep_dir(grid)) / SWEEP_FILE
     if recorded.is_file():
-        grid = parse_grid(args, recorded_axes(yaml.safe_load(recorded.read_text()) or {}))
+        grid = parse_grid(args, recorded_axes(load_record(recorded)))
     opts = grid.options
     if opts["sweep.launcher"] not in ("local", "ray"):
         raise DrlrError(f"hydra/launcher={opts['sweep.launcher']}: choose local or ray")

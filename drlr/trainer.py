@@ -50,7 +50,8 @@ from drlr.losses import Algorithm, BuildContext, make_algorithm
 from drlr.reference_actions import StoreReferenceActions, holds_reference_actions
 from drlr.reference_eval import log_reference_at_start
 from drlr.round_mean import RoundMean, RoundMeanLogHook
-from drlr.run_dirs import check_run_dir, default_run_dir, remove_if_created
+from drlr.run_config import require_resume_code_allowed
+from drlr.run_dirs import prepare_run_dir, remove_if_created, write_refused
 from drlr.selection import refresh_selector
 from drlr.stop_signals import StopOnSignal
 from drlr.updates import AlgorithmStepper
@@ -138,8 +139,10 @@ def run_reference(
         return ref.load_reference(path, obs_dim, action_spec, fingerprint=fp)
     if not train_missing:
         raise DrlrError(
-            f"{own} is missing: algo {cfg.algo.name!r} acts and learns with the reference policy "
-            "it was trained with; copy the run's reference.pt back (it is written at the start of training)"
+            f"{own} is missing: algo {cfg.algo.name!r} acts with the reference policy it was "
+            "trained with, and opening a run never writes into it: copy the run's reference.pt "
+            f"back, or train one with `drlr ref train env={cfg.env.name} demos=<the run's demos> "
+            "out=<file>` and pass it with reference.checkpoint=<file>"
         )
     ref_cfg = ref.task_ref_config(plain(cfg.ref), plain(cfg.env))
     module = ref.train_reference(ref_cfg, demos, obs_dim, action_spec, seed=int(cfg.seed))
@@ -159,8 +162,30 @@ def build_algorithm(cfg: DictConfig, obs_dim: int, action_spec, demos, reference
 class TrainingRun:
     """Every part of one run, built from ``cfg`` (see the module docstring)."""
 
-    def __init__(self, cfg: DictConfig, resume: str | Path | None = None) -> None:
+    def __init__(
+        self, cfg: DictConfig, resume: str | Path | None = None, allow_code: bool = False
+    ) -> None:
+        """Build the run. ``resume``: a run dir to continue; a saved config naming code is refused
+        unless ``allow_code`` (docs/security.md). A run that cannot be built raises and leaves no
+        new run dir behind."""
         self.cfg = cfg
+        if resume:
+            require_resume_code_allowed(resume, allow_code)
+        self.run_dir = prepare_run_dir(cfg, resume)
+        existed = self.run_dir.exists()
+        try:
+            self._open(resume)
+        except BaseException as exc:
+            self._close_partial()
+            remove_if_created(self.run_dir, existed)
+            refused = write_refused(exc, self.run_dir, bool(resume))
+            if refused is None:
+                raise
+            raise refused from None
+
+    def _open(self, resume: str | Path | None) -> None:
+        """Read the checkpoint, env specs and demos, write the run dir, then build every part."""
+        cfg = self.cfg
         self.resume_ckpt = latest_checkpoint(resume) if resume else None
         self.resume_state = load_state(self.resume_ckpt) if resume else None
         torch.set_num_threads(int(cfg.get("threads", 1)))
@@ -171,21 +196,16 @@ class TrainingRun:
         self.obs_dim = self.eval_env.observation_spec["observation"].shape[-1]
         self.action_spec = self.eval_env.action_spec_unbatched
         self.demos = load_run_demos(cfg, self.obs_dim, self.action_spec)
-        target = Path(resume) if resume else Path(cfg.run_dir or default_run_dir(cfg))
-        existed = target.exists()
-        self.run_dir = self._make_run_dir(resume, target)
-        try:
-            self._build(resume)
-        except BaseException:  # a run that could not be built leaves no new run dir behind
-            self._close_partial()
-            remove_if_created(self.run_dir, existed)
-            raise
+        if not resume:
+            self.run_dir.mkdir(parents=True, exist_ok=True)
+            OmegaConf.save(cfg, self.run_dir / "config.yaml")
+        self._build(resume)
 
     def _close_partial(self) -> None:
         """Close what a failed build opened (best effort: the build's error is the one raised)."""
         for close in (
             getattr(getattr(self, "collector", None), "shutdown", None),
-            self.eval_env.close,
+            getattr(getattr(self, "eval_env", None), "close", None),
         ):
             if close is not None:
                 try:
@@ -218,14 +238,6 @@ class TrainingRun:
             self._restore(self.resume_state)
 
     # ------------------------------------------------------------------------------------ parts
-
-    def _make_run_dir(self, resume: str | Path | None, run_dir: Path) -> Path:
-        if resume:
-            return run_dir
-        check_run_dir(run_dir)  # a file, not writable, a run, other files: refused (one line)
-        run_dir.mkdir(parents=True, exist_ok=True)
-        OmegaConf.save(self.cfg, run_dir / "config.yaml")
-        return run_dir
 
     def _replay_capacity(self) -> int:
         cap = self.cfg.replay.capacity or (self.cfg.env.get("task_defaults") or {}).get(
@@ -483,6 +495,7 @@ class TrainingRun:
         }
 
 
-def train(cfg: DictConfig) -> dict[str, Any]:
-    """Build and run a training run (``cfg.resume`` continues a saved run)."""
-    return TrainingRun(cfg, resume=cfg.get("resume")).train()
+def train(cfg: DictConfig, allow_code: bool = False) -> dict[str, Any]:
+    """Build and run a training run (``cfg.resume`` continues a saved run; ``allow_code``: see
+    :class:`TrainingRun`)."""
+    return TrainingRun(cfg, resume=cfg.get("resume"), allow_code=allow_code).train()

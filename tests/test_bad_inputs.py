@@ -83,6 +83,7 @@ def _bad_npz(arrays: dict[str, np.ndarray]) -> dict[str, dict[str, np.ndarray]]:
         "obs_dim": {**a, "observations": np.zeros((N, 4), np.float32)},
         "no_actions": {k: v for k, v in a.items() if k != "actions"},
         "action_rows": {**a, "actions": a["actions"][:-1]},
+        "zero_rows": {k: v[:0] for k, v in a.items()},
     }
 
 
@@ -132,6 +133,8 @@ def world(tmp_path_factory) -> World:
         np.savez(paths[name], **fields)
     paths["junk_npz"] = root / "junk.npz"
     paths["junk_npz"].write_bytes(b"not a zip file at all")
+    paths["empty_npz"] = root / "empty.npz"
+    paths["empty_npz"].write_bytes(b"")
     paths["good_minari"] = write_minari(root / "good_minari", episodes, "test/p-v0", low, high)
     paths.update(_bad_minari(root, episodes, low, high))
     paths["text_ref"] = root / "ref.pt"
@@ -247,6 +250,63 @@ def _reference(name: str) -> Build:
 
 def _nothing(run: Path) -> None:
     return None
+
+
+NOT_YAML = "cells: [unclosed\n  - : :\n"  # a YAML parser error
+
+
+def _text(rel: str, text: str) -> Callable[[Path], None]:
+    """Write ``text`` to ``rel`` under a folder (a run's config.yaml, a dataset's metadata)."""
+
+    def edit(folder: Path) -> None:
+        (folder / rel).write_text(text)
+
+    return edit
+
+
+def _minari_meta(text: str) -> Build:
+    """Train on a copy of the good Minari dataset whose metadata.json holds ``text``."""
+
+    def build(w: World, d: Path) -> list[str]:
+        data = d / "mx"
+        shutil.copytree(w.path("good_minari"), data)
+        next(data.rglob("metadata.json")).write_text(text)
+        return ["train", *DEMO_RUN, f"demos.path={data}", f"run_dir={d / 'r'}"]
+
+    return build
+
+
+def _sweep_dir(text: str) -> Callable[[World, Path], Path]:
+    def make(w: World, d: Path) -> Path:
+        sweep = d / "sweep"
+        sweep.mkdir()
+        (sweep / "sweep.yaml").write_text(text)
+        return sweep
+
+    return make
+
+
+def _results(name: str, text: str) -> Callable[[World, Path], Path]:
+    """A results folder (as ``drlr report export=true`` writes it): one run and ``name``
+    (``labels.yaml`` inside the run, ``pending.yaml`` beside it) holding ``text``."""
+
+    def make(w: World, d: Path) -> Path:
+        folder, run = d / "results", d / "results" / "run"
+        shutil.copytree(w.run / "metrics", run / "metrics")
+        shutil.copy2(w.run / "config.yaml", run / "config.yaml")
+        (run / "labels.yaml").write_text("task: Pendulum-v1\nmethod: sac\nseed: 0\n")
+        (run / name if name == "labels.yaml" else folder / name).write_text(text)
+        return folder
+
+    return make
+
+
+def _report(folder: Callable[[World, Path], Path]) -> Build:
+    return lambda w, d: ["report", str(folder(w, d)), f"out={d / 'report'}"]
+
+
+def _sweep(text: str) -> Build:
+    return lambda w, d: ["train", "-m", *SAC, "seed=1,2", f"sweep.dir={_sweep_dir(text)(w, d)}"]
 
 
 def _ckpts(run: Path) -> list[Path]:
@@ -388,6 +448,14 @@ CASES = [
     ),
     _c("resume_total_frames_abc", _resume(_nothing, "total_frames=abc"), "total_frames='abc'"),
     _c("resume_batch_size_zero", _resume(_nothing, "algo.batch_size=0"), "algo.batch_size=0"),
+    _c(
+        "resume_config_not_yaml",
+        _resume(_text("config.yaml", NOT_YAML)),
+        "config.yaml: not readable as YAML",
+        "restore it",
+    ),
+    _c("resume_config_empty", _resume(_text("config.yaml", "")), "config.yaml", "an empty file"),
+    _c("resume_config_text", _resume(_text("config.yaml", "a run\n")), "expected a mapping"),
     # --- demo files (.npz)
     _c("npz_action_out_of_box", _demos("actions_out_of_box"), "row 7", "5", "demos.clip_actions"),
     _c("npz_next_obs_rows", _demos("next_obs_rows"), "'next_observations' has 57 rows"),
@@ -399,6 +467,8 @@ CASES = [
     _c("npz_no_actions", _demos("no_actions"), "'actions' is missing"),
     _c("npz_action_rows", _demos("action_rows"), "'actions' has 59 rows"),
     _c("npz_junk", _demos("junk_npz"), "cannot read the .npz file"),
+    _c("npz_zero_rows", _demos("zero_rows"), "'observations' has no rows", "drlr demos record"),
+    _c("npz_empty_file", _demos("empty_npz"), "cannot read the .npz file"),
     _c(
         "demos_path_missing",
         lambda w, d: ["train", *DEMO_RUN, f"demos.path={d / 'none.npz'}"],
@@ -418,6 +488,26 @@ CASES = [
     _c("minari_mid_episode_end", _demos("mx_mid_episode_end"), "episode 2", "at step 6"),
     _c("minari_reward_rows", _demos("mx_reward_rows"), "episode 0 field 'rewards' has shape"),
     _c("minari_flag_three", _demos("mx_flag_three"), "must hold 0/1", "step 3"),
+    _c("minari_metadata_not_json", _minari_meta("{not json"), "metadata.json", "re-record"),
+    _c("minari_metadata_a_list", _minari_meta("[1, 2]"), "metadata.json", "expected an object"),
+    # --- output files
+    _c(
+        "ref_train_out_is_a_folder",
+        lambda w, d: ["ref", "train", "env=pendulum", f"demos={w.path('good_npz')}", f"out={d}"],
+        "is a folder",
+        "reference.pt",
+    ),
+    # --- the YAML files of sweeps and reports
+    _c("report_sweep_yaml_empty", _report(_sweep_dir("")), "sweep.yaml", "an empty file"),
+    _c("report_sweep_yaml_not_yaml", _report(_sweep_dir(NOT_YAML)), "sweep.yaml", "not readable"),
+    _c("report_sweep_yaml_no_cells", _report(_sweep_dir("common: []\n")), "'cells'"),
+    _c("sweep_sweep_yaml_empty", _sweep(""), "sweep.yaml", "an empty file", "sweep.dir"),
+    _c("sweep_sweep_yaml_not_yaml", _sweep(NOT_YAML), "sweep.yaml", "not readable as YAML"),
+    _c("report_labels_not_yaml", _report(_results("labels.yaml", NOT_YAML)), "labels.yaml"),
+    _c("report_labels_empty", _report(_results("labels.yaml", "")), "labels.yaml", "empty"),
+    _c("report_pending_not_yaml", _report(_results("pending.yaml", NOT_YAML)), "pending.yaml"),
+    _c("report_pending_text", _report(_results("pending.yaml", "x\n")), "a list of pending"),
+    _c("report_pending_rows", _report(_results("pending.yaml", "[1]\n")), "not a pending cell"),
     # --- checkpoints
     _c("eval_no_checkpoint", lambda w, d: ["eval", f"checkpoint={d}"], "no checkpoint found"),
     _c(

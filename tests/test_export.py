@@ -11,6 +11,8 @@ must equal the torch policy's (TorchRL's actor under deterministic exploration, 
 from __future__ import annotations
 
 import json
+import os
+import stat
 import subprocess
 import sys
 from pathlib import Path
@@ -213,6 +215,26 @@ def test_bad_input_fails_with_one_line(runs, tmp_path, capsys):
     rc, _, err = _export(capsys, f"checkpoint={bad}", "format=torchscript", f"out={out}")
     _one_line(rc, err, "state.pt", "cannot read the checkpoint state")
     assert not out.exists() and not list(tmp_path.glob(".policy.onnx.*"))
+
+
+def test_the_exported_file_follows_the_umask(runs, tmp_path, capsys):
+    """The file is written through a temporary file (0600); it ends readable as the umask says
+    (0644 under 022), so a controller running as another user can load it."""
+    out = tmp_path / "policy.pt"
+    old = os.umask(0o022)
+    try:
+        rc, _, err = _export(
+            capsys, f"checkpoint={runs['sac']}", "format=torchscript", f"out={out}"
+        )
+    finally:
+        os.umask(old)
+    assert rc == 0, err
+    assert stat.S_IMODE(out.stat().st_mode) == 0o644
+    assert [p.name for p in tmp_path.iterdir()] == ["policy.pt"]
+    rc, _, err = _export(
+        capsys, f"checkpoint={runs['sac']}", "format=torchscript", f"out={tmp_path}"
+    )
+    _one_line(rc, err, f"out={tmp_path} is a folder", "policy.pt")
 
 
 # A task with a Dict observation (tests/gym_test_tasks.py: goal (2), position (2), speed (1), all

@@ -8,10 +8,13 @@ never created and that nothing in the run changed.
 
 from __future__ import annotations
 
+import hashlib
 import json
+import os
 import pathlib
 import random
 import shutil
+import stat
 
 import numpy as np
 import pytest
@@ -20,13 +23,14 @@ from conftest import FAST, run_cli
 from omegaconf import OmegaConf
 from pendulum_demos import write_pendulum_demos
 
+from drlr import DrlrError
 from drlr.checkpoint import write_manifest
 from drlr.cli import main
 from drlr.config import compose
 from drlr.data import TRANSITION_KEYS, write_minari
 from drlr.envs import make_env
 from drlr.safe_io import code_entries
-from drlr.trainer import TrainingRun
+from drlr.trainer import TrainingRun, train
 
 TRAIN = [
     *FAST,
@@ -242,15 +246,83 @@ def test_round_trip_train_checkpoint_resume_eval_is_bitwise(trained, tmp_path, c
     assert "checkpoint at 300 frames" in capsys.readouterr().out
 
 
+def _hashes(root: pathlib.Path) -> dict[str, str]:
+    """Every entry under ``root``: files by SHA-256 of their bytes, folders as such."""
+    return {
+        str(p.relative_to(root)): hashlib.sha256(p.read_bytes()).hexdigest() if p.is_file() else "/"
+        for p in sorted(root.rglob("*"))
+    }
+
+
 def test_a_run_without_its_reference_is_refused_not_given_a_new_one(trained, tmp_path, capsys):
-    """eval, export and resume need the reference the agent was trained with: no silent retrain."""
+    """eval, export and resume need the reference the agent was trained with: no silent retrain
+    written into the run; the line says how to train one and pass it instead."""
     run = _copy(trained, tmp_path)
-    (run / "reference.pt").unlink()
-    before = _snapshot(run)
+    kept = tmp_path / "kept_reference.pt"
+    (run / "reference.pt").rename(kept)
+    before = _hashes(run)
     for args in (
         ["eval", f"checkpoint={run}", "episodes=1"],
+        ["export", f"checkpoint={run}", "format=torchscript", f"out={tmp_path / 'p.pt'}"],
         ["train", f"resume={run}", "total_frames=300"],
     ):
         rc = main(args)
-        _one_error_line(capsys, rc, str(run / "reference.pt"), "is missing")
-        assert not (run / "reference.pt").exists() and _snapshot(run) == before, args
+        line = _one_error_line(capsys, rc, str(run / "reference.pt"), "is missing")
+        assert "drlr ref train env=Pendulum-v1" in line and "reference.checkpoint=" in line, line
+        assert _hashes(run) == before, args
+    # passing it works and still writes nothing into the run
+    assert main(["eval", f"checkpoint={run}", "episodes=1", f"reference.checkpoint={kept}"]) == 0
+    assert "hybrid:" in capsys.readouterr().out and _hashes(run) == before
+
+
+def test_eval_leaves_the_run_byte_identical(trained, tmp_path, capsys):
+    """Opening a run never changes it: every file's bytes and the set of entries are the same."""
+    run = _copy(trained, tmp_path)
+    before = _hashes(run)
+    assert main(["eval", f"checkpoint={run}", "episodes=2", "seed=3"]) == 0
+    assert "rl:" in capsys.readouterr().out
+    assert main(["eval", f"checkpoint={run / 'checkpoints' / 'ckpt-0000000200'}"]) == 0
+    assert _hashes(run) == before
+
+
+def test_the_python_api_refuses_a_resumed_config_naming_code(trained, tmp_path):
+    """TrainingRun(resume=...) checks allow_code as the CLI does (docs/security.md)."""
+    run, marker = _copy(trained, tmp_path), tmp_path / "MARKER"
+    (tmp_path / "evil_mod.py").write_text(
+        f"import pathlib\npathlib.Path({str(marker)!r}).touch()\n"
+    )
+    cfg = OmegaConf.load(run / "config.yaml")
+    cfg.env.imports = ["evil_mod"]
+    OmegaConf.save(cfg, run / "config.yaml")
+    before = _hashes(run)
+    composed = compose([f"resume={run}", "total_frames=300"])
+    with pytest.raises(DrlrError, match=r"env.imports=\[evil_mod\].*allow_code=true"):
+        TrainingRun(composed, resume=run)
+    with pytest.raises(DrlrError, match="allow_code=true"):
+        train(composed)
+    assert not marker.exists() and _hashes(run) == before
+
+
+@pytest.mark.parametrize("umask", [0o022, 0o077])
+def test_a_saved_reference_follows_the_umask(trained, tmp_path, umask):
+    """reference.pt (in a run, or `drlr ref train out=`) is written through a temporary file, whose
+    0600 mode must not stay: it gets 0666 minus the umask, like the run's other files."""
+    from drlr.reference import load_reference, save_reference
+
+    env = make_env({"name": "Pendulum-v1"})
+    spec = env.action_spec_unbatched
+    env.close()
+    module = load_reference(trained[0] / "reference.pt", 3, spec)
+    old = os.umask(umask)
+    try:
+        path = save_reference(
+            tmp_path / "sub" / "reference.pt", module, {"kind": "bc"}, None, 3, spec
+        )
+        (tmp_path / "plain.txt").write_text("x")
+    finally:
+        os.umask(old)
+    assert stat.S_IMODE(path.stat().st_mode) == 0o666 & ~umask
+    assert stat.S_IMODE(path.stat().st_mode) == stat.S_IMODE(
+        (tmp_path / "plain.txt").stat().st_mode
+    )
+    assert [p.name for p in path.parent.iterdir()] == ["reference.pt"]  # no temporary file left
