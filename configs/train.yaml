@@ -14,7 +14,7 @@ init_random_frames: null   # first frames from a uniform random policy (no updat
 run_dir: null               # where logs and checkpoints go; null = runs/<env>-<algo>-s<seed>-<time>
 resume: null                # a run dir to continue (same run id, same step counter)
 log_interval: 1000          # frames between two logs of the same training metric
-progress: true              # tqdm progress bar (frames, frames/s, last evaluation return)
+progress: true              # tqdm bar on a terminal; elsewhere a plain line every 1/20 of the run
 threads: 1                  # torch intra-op threads of the learner (1: fastest for small MLPs on a busy CPU)
 
 demos:

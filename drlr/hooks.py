@@ -7,8 +7,8 @@
 - :class:`RoundEndHook` (``post_steps``): non-finite loss check, then weight sync to the workers.
 - :class:`EvalCheckpointHook` (``post_steps_log``): periodic evaluation (+ video, Q-return bias),
   training diagnostics and periodic atomic checkpoints.
-- :class:`ProgressHook` (``post_steps_log``): a tqdm bar with frames, frames/s and the last
-  evaluation return.
+- :mod:`drlr.progress` (``post_steps_log``): a tqdm bar on a terminal, plain progress lines
+  elsewhere.
 """
 
 from __future__ import annotations
@@ -231,34 +231,6 @@ class EvalCheckpointHook(StatelessHook):
     def register(self, trainer: Trainer, name: str = "eval_checkpoint") -> None:
         self._trainer = trainer
         trainer.register_op("post_steps_log", self)
-
-
-class ProgressHook(StatelessHook):
-    """A tqdm bar: frames, frames/s and the last evaluation return."""
-
-    def __init__(self, total: int, initial: int, eval_hook: EvalCheckpointHook) -> None:
-        from tqdm.auto import tqdm
-
-        self.bar = tqdm(total=total, initial=initial, unit="frames", dynamic_ncols=True)
-        self.eval_hook = eval_hook
-        self._last = initial
-
-    def __call__(self, batch: TensorDictBase) -> None:
-        frames = self._trainer.collected_frames
-        self.bar.update(frames - self._last)
-        self._last = frames
-        ret = self.eval_hook.last_eval_return
-        if ret is not None:
-            self.bar.set_postfix_str(f"eval return {ret:.4g}")
-        return None
-
-    def close(self) -> None:
-        self.bar.close()
-
-    def register(self, trainer: Trainer, name: str = "progress") -> None:
-        self._trainer = trainer
-        trainer.register_op("post_steps_log", self)
-        trainer.register_op("shutdown", self.close)
 
 
 def to_float(metrics: dict[str, Any]) -> dict[str, float]:

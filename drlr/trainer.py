@@ -40,13 +40,13 @@ from drlr.exact_resume import align_frames, collector_state, resume_collector
 from drlr.hooks import (
     CollectionLogHook,
     EvalCheckpointHook,
-    ProgressHook,
     ReplayHook,
     RoundEndHook,
     to_float,
 )
 from drlr.loggers import drop_scalars_after, make_logger
 from drlr.losses import Algorithm, BuildContext, make_algorithm
+from drlr.progress import make_progress
 from drlr.reference_actions import StoreReferenceActions, holds_reference_actions
 from drlr.reference_eval import log_reference_at_start
 from drlr.round_mean import RoundMean, RoundMeanLogHook
@@ -339,7 +339,7 @@ class TrainingRun:
         self.stop_hook = StopOnSignal(self.save, lambda: getattr(self, "last_checkpoint", None))
         self.stop_hook.register(self.trainer)
         if cfg.progress:
-            ProgressHook(int(cfg.total_frames), done, self.eval_hook).register(self.trainer)
+            make_progress(int(cfg.total_frames), done, self.eval_hook).register(self.trainer)
 
     # ------------------------------------------------------------------------- evaluation, diag
 
