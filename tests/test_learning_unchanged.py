@@ -1,21 +1,26 @@
 """The throughput work must not change what is learned: today's short runs against the recorded ones.
 
-``tests/data/learning_golden.json`` was recorded with ``tests/learning_golden.py`` before the loop
-optimisations of ``docs/performance.md`` (commit 0ba5b12). On the machine that recorded it the runs
-reproduce it bitwise; the tolerance below only absorbs the rounding of other CPUs' matrix kernels
-over 250 updates (a changed formula or a changed random draw moves these numbers by far more).
+Two checks, both against ``tests/data/learning_golden.json`` (``tests/learning_golden.py`` says
+how it is recorded):
+
+- the first gradient steps of every algo, on any x86-64 machine, within ``EARLY_TOLERANCE``:
+  other CPUs' kernels (SIMD width, the order of a sum) change a loss by about 1e-7 relative
+  there, measured with ``ATEN_CPU_CAPABILITY=default|avx2`` and MKL's instruction switches; a
+  changed formula or random draw moves it by orders of magnitude more;
+- the full 250-step curves, on a machine with a recorded entry (same CPU model, kernels and torch),
+  where the same code reproduces them bitwise. Elsewhere that check is skipped and says the one
+  command that records this machine's entry.
 """
 
 from __future__ import annotations
 
-import json
-from pathlib import Path
-
 import pytest
 import torch
-from learning_golden import ALGOS, record
+from learning_golden import ALGOS, EARLY_FRAMES, FULL_FRAMES, load, machine, machine_key, record
 
-GOLDEN = json.loads((Path(__file__).parent / "data" / "learning_golden.json").read_text())
+GOLDEN = load()
+EARLY_TOLERANCE = {"rtol": 1e-5, "atol": 1e-6}
+SAME_MACHINE_TOLERANCE = {"rtol": 1e-6, "atol": 1e-7}  # float32 printed and read back
 
 
 @pytest.fixture(scope="module")
@@ -23,9 +28,7 @@ def root(tmp_path_factory):
     return tmp_path_factory.mktemp("golden")
 
 
-@pytest.mark.parametrize("algo", ALGOS)
-def test_same_seed_same_curves_as_before_the_optimisations(algo, root):
-    got, want = record(algo, root), GOLDEN[algo]
+def assert_same_run(got: dict, want: dict, algo: str, tolerance: dict) -> None:
     assert set(got["scalars"]) == set(want["scalars"])
     for name, rows in want["scalars"].items():
         steps = [r[0] for r in got["scalars"][name]]
@@ -33,11 +36,40 @@ def test_same_seed_same_curves_as_before_the_optimisations(algo, root):
         torch.testing.assert_close(
             torch.tensor([r[1] for r in got["scalars"][name]]),
             torch.tensor([r[1] for r in rows]),
-            rtol=1e-3,
-            atol=1e-3,
-            msg=f"{algo} {name}",
+            **tolerance,
+            msg=lambda m, name=name: f"{algo} {name}: {m}",
         )
     for name, values in want["weights"].items():
         torch.testing.assert_close(
-            torch.tensor(got["weights"][name]), torch.tensor(values), rtol=1e-3, atol=1e-4
+            torch.tensor(got["weights"][name]),
+            torch.tensor(values),
+            **tolerance,
+            msg=lambda m, name=name: f"{algo} weights {name}: {m}",
         )
+
+
+@pytest.mark.parametrize("algo", ALGOS)
+def test_first_gradient_steps_as_recorded_on_any_cpu(algo, root):
+    assert_same_run(record(algo, root, EARLY_FRAMES), GOLDEN["early"][algo], algo, EARLY_TOLERANCE)
+
+
+@pytest.mark.parametrize("algo", ALGOS)
+def test_full_curves_as_recorded_on_this_machine(algo, root):
+    entry = GOLDEN["full"].get(machine_key())
+    if entry is None:
+        pytest.skip(
+            f"no full curves recorded for this machine ({machine()}); at a commit whose maths you "
+            "trust, run `python tests/learning_golden.py --add-machine` to record them"
+        )
+    assert_same_run(
+        record(algo, root, FULL_FRAMES), entry["runs"][algo], algo, SAME_MACHINE_TOLERANCE
+    )
+
+
+def test_machine_key_tells_kernel_settings_apart(monkeypatch):
+    here = machine_key()
+    assert machine_key() == here
+    monkeypatch.setenv(
+        "MKL_ENABLE_INSTRUCTIONS", machine().get("MKL_ENABLE_INSTRUCTIONS", "") + "2"
+    )
+    assert machine_key() != here
