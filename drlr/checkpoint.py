@@ -23,7 +23,8 @@ import random
 import re
 import shutil
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -65,6 +66,17 @@ def set_rng_state(state: dict[str, Any]) -> None:
     keys = keys.numpy() if isinstance(keys, torch.Tensor) else np.asarray(keys)
     np.random.set_state((name, keys.astype(np.uint32), int(pos), int(has_gauss), float(cached)))
     torch.set_rng_state(state["torch"])
+
+
+@contextmanager
+def rng_untouched() -> Iterator[None]:
+    """Run a side task (diagnostics, an evaluation) without moving the training generators: the
+    run learns the same numbers whatever its log and evaluation intervals."""
+    state = rng_state()
+    try:
+        yield
+    finally:
+        set_rng_state(state)
 
 
 def checkpoint_name(frames: int) -> str:

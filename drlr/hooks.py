@@ -23,6 +23,7 @@ from torchrl.collectors import BaseCollector
 from torchrl.data import TensorDictPrioritizedReplayBuffer
 from torchrl.trainers import Trainer, TrainerHookBase
 
+from drlr.checkpoint import rng_untouched
 from drlr.data import MixedSampler, as_transitions
 from drlr.updates import AlgorithmStepper
 
@@ -182,7 +183,9 @@ class EvalCheckpointHook(StatelessHook):
     """Every ``eval_interval`` frames: evaluate and log; every ``ckpt_interval`` frames: checkpoint.
 
     ``evaluate(frames) -> dict`` and ``checkpoint(frames)`` are the run's own callables;
-    ``diagnostics() -> dict`` runs at the log interval.
+    ``diagnostics() -> dict`` runs at the log interval. Both side tasks run without moving the
+    training generators (:func:`drlr.checkpoint.rng_untouched`): the intervals never change what
+    is learned.
     """
 
     def __init__(
@@ -218,10 +221,12 @@ class EvalCheckpointHook(StatelessHook):
         out: dict[str, Any] = {}
         if self.log_interval and frames - self.last_diag >= self.log_interval:
             self.last_diag = frames
-            out.update(self.diagnostics())
+            with rng_untouched():
+                out.update(self.diagnostics())
         if self.eval_interval and (frames - self.last_eval >= self.eval_interval or done):
             self.last_eval = frames
-            metrics = self.evaluate(frames)
+            with rng_untouched():
+                metrics = self.evaluate(frames)
             self.last_eval_return = metrics.get("eval/rl/return")
         if self.ckpt_interval and (frames - self.last_ckpt >= self.ckpt_interval or done):
             self.last_ckpt = frames

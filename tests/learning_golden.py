@@ -57,7 +57,7 @@ OVERRIDES = [
     "logger=csv",
     "collector.frames_per_batch=10",
     "init_random_frames=50",
-    "log_interval=50",
+    "log_interval=20",
     "eval.interval=0",
     "checkpoint.interval=0",
     "ref.steps=20",
@@ -125,18 +125,21 @@ def _fingerprint(run: TrainingRun) -> dict[str, list[float]]:
     }
 
 
-def record(algo: str, root: Path, frames: int = FULL_FRAMES) -> dict:
-    """Train ``algo`` for ``frames`` Pendulum frames under ``root``: its scalars and weights."""
+def record(algo: str, root: Path, frames: int = FULL_FRAMES, extra: tuple[str, ...] = ()) -> dict:
+    """Train ``algo`` for ``frames`` Pendulum frames under ``root``: its scalars and weights.
+
+    ``extra``: more overrides (they name the run dir too, so runs that differ do not collide)."""
     demos = root / "demos.npz"
     if not demos.exists():
         write_pendulum_demos(demos)
-    run_dir = root / f"{algo}-{frames}"
+    run_dir = root / "-".join((algo, str(frames), *extra)).replace("=", "_")
     base = [
         *OVERRIDES,
         f"total_frames={frames}",
         f"algo={algo}",
         f"demos.path={demos}",
         f"run_dir={run_dir}",
+        *extra,
     ]
     keys = compose(base).algo
     cfg = compose([*base, *(f"algo.{k}={v}" for k, v in SMALL.items() if keys.get(k))])

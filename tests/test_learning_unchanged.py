@@ -73,3 +73,13 @@ def test_machine_key_tells_kernel_settings_apart(monkeypatch):
         "MKL_ENABLE_INSTRUCTIONS", machine().get("MKL_ENABLE_INSTRUCTIONS", "") + "2"
     )
     assert machine_key() != here
+
+
+def test_log_and_evaluation_intervals_do_not_change_what_is_learned(root):
+    """Diagnostics draw a replay batch and evaluations roll out episodes; neither may move the
+    generators that training draws from."""
+    quiet = record("drlr", root, EARLY_FRAMES, ("log_interval=1000",))
+    busy = record(
+        "drlr", root, EARLY_FRAMES, ("log_interval=10", "eval.interval=20", "eval.episodes=1")
+    )
+    assert busy["weights"] == quiet["weights"]
