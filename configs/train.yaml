@@ -19,7 +19,7 @@ threads: 1                  # torch intra-op threads of the learner (1: fastest 
 
 demos:
   path: null                # Minari dataset folder or .npz; null = the task's shipped demos, if any
-  prefill_replay: null      # copy the first N demo transitions into online replay; null = the algo's prefill_replay (else 0)
+  prefill_replay: null      # demo transitions copied into the online replay: all, N (the first N) or 0; null = the algo's
   clip_actions: false       # clip demo actions into the env's action box; false = a demo action outside it is an error
 
 reference:

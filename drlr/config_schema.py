@@ -141,6 +141,14 @@ def _target_entropy(v: Any) -> bool:
     return v in ("auto", "half") or _is_number(v)
 
 
+def _prefill(v: Any) -> bool:
+    return v == "all" or (_is_int(v) and v >= 0)
+
+
+Prefill = checked(_prefill, "all (every demo transition) or an integer >= 0", False)
+PrefillOrAlgo = checked(_prefill, "all (every demo transition) or an integer >= 0", True)
+
+
 # ------------------------------------------------------------------------------------ groups
 
 
@@ -173,7 +181,7 @@ class EnvConfig(_Group):
 
 class DemosConfig(_Group):
     path: Str(nullable=True) = None
-    prefill_replay: Int(0, nullable=True) = None
+    prefill_replay: PrefillOrAlgo = None
     clip_actions: Bool() = None
 
 
@@ -219,7 +227,7 @@ class AlgoConfig(_Group):
     actor_update_interval: Size = None
     batch_size: Size = None
     demo_batch_size: Count = None
-    prefill_replay: Count = None
+    prefill_replay: Prefill = None
     demos_in_loss: Bool() = None
     grad_clip: Float(0, lo_open=True, nullable=True) = None
     exploration_std: Float(0) = None
@@ -342,7 +350,7 @@ def _rule_prefill_fits(cfg: Mapping[str, Any]) -> str | None:
     prefill = _get(cfg, "demos.prefill_replay")
     if prefill is None:
         prefill = _get(cfg, "algo.prefill_replay", 0)
-    if capacity is not None and prefill and prefill > capacity:
+    if capacity is not None and prefill != "all" and prefill and prefill > capacity:
         return f"the replay prefill ({prefill} demo transitions) exceeds replay.capacity={capacity}: raise the capacity or lower demos.prefill_replay"
     return None
 

@@ -79,10 +79,33 @@ def shipped_demos(env_name: str) -> Path | None:
     return path if path.exists() else None
 
 
-def prefill_size(cfg: DictConfig) -> int:
-    """Demo transitions copied into the online replay: ``demos.prefill_replay``, else the algo's."""
+def prefill_setting(cfg: DictConfig) -> int | str:
+    """``demos.prefill_replay``, else the algo's: ``"all"`` or a number of demo transitions."""
     n = cfg.demos.prefill_replay
-    return int(cfg.algo.get("prefill_replay", 0) if n is None else n)
+    n = cfg.algo.get("prefill_replay", 0) if n is None else n
+    return "all" if n == "all" else int(n)
+
+
+def prefill_size(cfg: DictConfig, demo_rows: int) -> int:
+    """How many of the ``demo_rows`` demo transitions are copied into the online replay before
+    training. ``all`` is the authors' code (``algorithms/DRLR.py``, ``init()``): every transition
+    of the demo file; a number copies the first N rows (fewer if the demos have fewer)."""
+    n = prefill_setting(cfg)
+    return demo_rows if n == "all" else min(n, demo_rows)
+
+
+def prefill_replay(replay, demos, cfg: DictConfig, capacity: int) -> int:
+    """Copy :func:`prefill_size` demo transitions (tagged ``is_demo``) into the online replay, where
+    the critics and the actor train on them like on online rows; returns how many."""
+    n = prefill_size(cfg, demos.shape[0])
+    if n > capacity:
+        raise DrlrError(
+            f"the replay prefill ({n} demo transitions) exceeds the replay capacity {capacity}: "
+            f"raise replay.capacity or set demos.prefill_replay to at most {capacity}"
+        )
+    if n:
+        replay.extend(demos[:n].clone())
+    return n
 
 
 def random_frames(cfg: DictConfig) -> int:
@@ -94,7 +117,7 @@ def random_frames(cfg: DictConfig) -> int:
 def needs_demos(cfg: DictConfig) -> bool:
     algo = cfg.algo
     return bool(
-        algo.get("uses_reference", False) or algo.get("demo_batch_size", 0) or prefill_size(cfg)
+        algo.get("uses_reference", False) or algo.get("demo_batch_size", 0) or prefill_setting(cfg)
     )
 
 
@@ -258,8 +281,8 @@ class TrainingRun:
         self.demo_storage = None
         if self.demos is not None:
             self.demo_storage = DemoStorage(self.demos, store and store.demo_entries(self.demos))
-        if self.demo_storage is not None and prefill_size(cfg) and self.resume_state is None:
-            self.replay.extend(self.demo_storage.demos[: prefill_size(cfg)].clone())
+        if self.demo_storage is not None and self.resume_state is None:
+            prefill_replay(self.replay, self.demo_storage.demos, cfg, self._replay_capacity())
         self.sampler = MixedSampler(
             self.replay, self.demo_storage, cfg.algo.batch_size, cfg.algo.get("demo_batch_size", 0)
         )

@@ -65,11 +65,7 @@ OVERRIDES = [
     "threads=1",
     "seed=3",
 ]
-SMALL = {
-    "demo_batch_size": 16,
-    "compare_batch_size": 16,
-    "prefill_replay": 16,
-}  # where the algo has them
+SMALL = {"demo_batch_size": 16, "compare_batch_size": 16}  # where the algo has them
 KEYS = ("loss_qvalue", "loss_actor", "target_value_mean", "bootstrap_ref_selected")
 # environment variables that change which kernels torch, MKL and oneDNN run
 KERNEL_VARIABLES = (

@@ -342,6 +342,12 @@ CASES = [
     _c("total_frames_zero", _train("total_frames=0"), "total_frames=0"),
     _c("batch_size_negative", _train("algo.batch_size=-1"), "algo.batch_size=-1"),
     _c("capacity_negative", _train("replay.capacity=-5"), "replay.capacity=-5", "or null"),
+    _c(
+        "prefill_not_a_count",
+        _train("demos.prefill_replay=most"),
+        "demos.prefill_replay='most'",
+        "all (every demo transition) or an integer >= 0",
+    ),
     _c("critic_lr_negative", _train("algo.critic_lr=-1"), "algo.critic_lr=-1", "> 0"),
     _c("utd_negative", _train("algo.utd=-1"), "algo.utd=-1"),
     _c("keep_zero", _train("checkpoint.keep=0"), "checkpoint.keep=0", ">= 1"),
@@ -459,6 +465,12 @@ CASES = [
     # --- demo files (.npz)
     _c("npz_action_out_of_box", _demos("actions_out_of_box"), "row 7", "5", "demos.clip_actions"),
     _c("npz_next_obs_rows", _demos("next_obs_rows"), "'next_observations' has 57 rows"),
+    _c(
+        "prefill_all_exceeds_capacity",
+        lambda w, d: [*_demos("good_npz")(w, d), "demos.prefill_replay=all", "replay.capacity=20"],
+        "exceeds the replay capacity 20",
+        "demos.prefill_replay to at most 20",
+    ),
     _c("npz_string_rewards", _demos("string_rewards"), "'rewards' holds", "expected numbers"),
     _c("npz_inf_reward", _demos("inf_reward"), "NaN or inf", "row 11"),
     _c("npz_flag_two", _demos("flag_two"), "'terminations' must hold 0/1", "row 4"),

@@ -17,7 +17,7 @@ utd: 5                     # critic updates per env frame (paper Appendix table)
 actor_update_interval: 5   # one actor update per env frame (IBRL: 5 critic updates, 1 actor update)
 batch_size: 128            # online replay rows per gradient step (paper Appendix table)
 demo_batch_size: 0         # demo rows per step (IBRL: demos go into replay, no oversampling)
-prefill_replay: 128         # first demo transitions copied into the online replay (authors' code)
+prefill_replay: all         # every demo transition copied into the online replay (authors' code); or N: the first N
 demos_in_loss: true        # demo rows, when sampled, train the losses like replay rows
 grad_clip: 1.0             # gradient-norm clip per optimiser (null = off)
 # selection (drlr.selection)

@@ -18,7 +18,7 @@ utd: 1                     # gradient steps per env frame (paper: UTD 1)
 actor_update_interval: 1   # actor and temperature updated every k critic steps
 batch_size: 128            # online replay rows per gradient step (paper Appendix table)
 demo_batch_size: 0         # demo rows per step (IBRL: demos go into replay, no oversampling)
-prefill_replay: 128         # first demo transitions copied into the online replay (authors' code)
+prefill_replay: all         # every demo transition copied into the online replay (authors' code); or N: the first N
 demos_in_loss: true        # demo rows (prefilled into replay) train like replay rows (IBRL)
 grad_clip: 1.0             # gradient-norm clip per optimiser (authors' code)
 # selection (drlr.selection)
