@@ -25,6 +25,7 @@ from torchrl.trainers import Trainer, TrainerHookBase
 
 from drlr.checkpoint import rng_untouched
 from drlr.data import MixedSampler, as_transitions
+from drlr.interval_log import Weighted
 from drlr.updates import AlgorithmStepper
 
 
@@ -110,8 +111,31 @@ def collection_metrics(
     return out
 
 
+EPISODE_METRICS = ("train/episode_return", "train/episode_length", "train/success")
+PHASE_STEPS = 100  # width of the episode-phase bins of mu's share of the actions
+
+
+def phase_shares(flat: TensorDictBase, width: int = PHASE_STEPS) -> dict[str, Weighted]:
+    """mu's share of the actions by episode phase: ``acting/ref_selected_by_step/<a>-<b>`` for the
+    steps ``a..b`` of an episode (bins of ``width`` steps), each weighted by its frames."""
+    if "ref_selected" not in flat.keys() or "step_count" not in flat.keys():
+        return {}
+    chosen = flat["ref_selected"].reshape(-1).float()
+    phase = flat["step_count"].reshape(-1) // width
+    out = {}
+    for b in torch.unique(phase).tolist():
+        rows = phase == b
+        lo = int(b) * width
+        out[f"acting/ref_selected_by_step/{lo:03d}-{lo + width - 1:03d}"] = Weighted(
+            chosen[rows].mean(), int(rows.sum())
+        )
+    return out
+
+
 class CollectionLogHook(TrainerHookBase):
-    """Logs :func:`collection_metrics` and the overall frames per second."""
+    """Logs :func:`collection_metrics` (episode metrics weighted by the episodes that ended in
+    the batch, acting metrics by its frames: :mod:`drlr.interval_log` averages them over the log
+    interval), :func:`phase_shares` and the overall frames per second."""
 
     def __init__(
         self, replay: TensorDictPrioritizedReplayBuffer, success_on_termination: bool = False
@@ -122,7 +146,15 @@ class CollectionLogHook(TrainerHookBase):
         self.has_success = False  # whether the task defines success at all
 
     def __call__(self, batch: TensorDictBase) -> dict[str, Any]:
-        out = collection_metrics(batch, len(self.replay), self.success_on_termination)
+        flat = batch.reshape(-1)
+        ended = int(flat["next", "done"].sum())
+        out: dict[str, Any] = {
+            key: Weighted(value, ended if key in EPISODE_METRICS else flat.numel())
+            for key, value in collection_metrics(
+                batch, len(self.replay), self.success_on_termination
+            ).items()
+        }
+        out.update(phase_shares(flat))
         self._count_episodes(batch)
         trainer = self._trainer
         if self._frames0 is None:

@@ -170,6 +170,21 @@ def refresh_selector(policy: nn.Module) -> None:
             module.refresh_demo_value()
 
 
+def selector_values(policy: nn.Module) -> list[torch.Tensor]:
+    """The cached demo-side values of the :class:`ActionSelector` modules in ``policy``. They are
+    not in its state dict (old checkpoints load); a run's checkpoint keeps them, so a resumed run
+    acts on the value the uninterrupted run had instead of a fresh random demo batch's."""
+    return [m.demo_value.clone() for m in policy.modules() if isinstance(m, ActionSelector)]
+
+
+def load_selector_values(policy: nn.Module, values: list[torch.Tensor] | None) -> None:
+    """Put back :func:`selector_values` (after :func:`refresh_selector`); None: keep the refresh."""
+    selectors = [m for m in policy.modules() if isinstance(m, ActionSelector)]
+    if values is not None and len(values) == len(selectors):
+        for module, value in zip(selectors, values, strict=True):
+            module.demo_value.copy_(value)
+
+
 def critic_values(
     critic: nn.Module,
     params: TensorDictBase,

@@ -20,7 +20,6 @@ from typing import Any
 import numpy as np
 import torch
 from omegaconf import DictConfig, OmegaConf
-from torchrl.trainers import Trainer
 
 from drlr import DrlrError
 from drlr.checkpoint import latest_checkpoint, load_state, rng_state, save_checkpoint, set_rng_state
@@ -44,6 +43,7 @@ from drlr.hooks import (
     RoundEndHook,
     to_float,
 )
+from drlr.interval_log import IntervalMeanTrainer
 from drlr.loggers import drop_scalars_after, make_logger
 from drlr.losses import Algorithm, BuildContext, make_algorithm
 from drlr.progress import make_progress
@@ -52,7 +52,7 @@ from drlr.reference_eval import log_reference_at_start
 from drlr.round_mean import RoundMean, RoundMeanLogHook
 from drlr.run_config import require_resume_code_allowed
 from drlr.run_dirs import prepare_run_dir, remove_if_created, write_refused
-from drlr.selection import refresh_selector
+from drlr.selection import load_selector_values, refresh_selector, selector_values
 from drlr.stop_signals import StopOnSignal
 from drlr.updates import AlgorithmStepper
 from drlr.worker_faults import is_worker_failure, watch_workers, worker_failure
@@ -327,7 +327,7 @@ class TrainingRun:
             round_mean=round_mean,
         )
         fpb = int(cfg.collector.frames_per_batch)
-        self.trainer = Trainer(
+        self.trainer = IntervalMeanTrainer(
             collector=self.collector,
             total_frames=int(cfg.total_frames),
             frame_skip=1,
@@ -432,6 +432,7 @@ class TrainingRun:
             "optim_count": self.trainer._optim_count,
             "loss": self.algorithm.loss.state_dict(),
             "policy": self.algorithm.exploration_policy.state_dict(),
+            "selector_values": selector_values(self.algorithm.exploration_policy),
             "stepper": self.stepper.state_dict(),
             "rng": rng_state(),
             "wandb_id": self.logger.run_id(),
@@ -440,6 +441,7 @@ class TrainingRun:
             "collection": self.collection_log.state_dict(),
             "schedule": self.eval_hook.state_dict(),
             "trainer_log": {str(k): int(v) for k, v in self.trainer._last_log.items()},
+            "trainer_log_sums": self.trainer.interval_state(),
             "exact_collector": collector_state(self.collector),
         }
 
@@ -463,6 +465,7 @@ class TrainingRun:
         self.algorithm.loss.load_state_dict(state["loss"])
         self.algorithm.exploration_policy.load_state_dict(state["policy"])
         refresh_selector(self.algorithm.exploration_policy)
+        load_selector_values(self.algorithm.exploration_policy, state.get("selector_values"))
         self.stepper.load_state_dict(state["stepper"])
         self.trainer._optim_count = state["optim_count"]
         self.collection_log.load_state_dict(
@@ -471,6 +474,7 @@ class TrainingRun:
         if "schedule" in state:  # older checkpoints: schedules restart at the resumed frame
             self.eval_hook.load_state_dict(state["schedule"])
             self.trainer._last_log.update(state.get("trainer_log", {}))
+            self.trainer.load_interval_state(state.get("trainer_log_sums", {}))
         load_replay(self.replay, self.resume_ckpt / "replay")
         if self.store_ref_actions is not None:  # a replay saved before the entry existed
             self.store_ref_actions.enabled = holds_reference_actions(self.replay)
