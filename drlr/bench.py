@@ -598,11 +598,11 @@ class WindowMarker:
 
 def run_worker(spec: dict[str, Any]) -> dict[str, Any]:
     """Train drlr for ``spec['stop']`` frames, timing the frames after ``spec['start']``."""
-    from drlr.cli import _quiet_libraries
     from drlr.config import compose
+    from drlr.run.quiet import quiet_libraries
     from drlr.trainer import TrainingRun
 
-    _quiet_libraries()
+    quiet_libraries()
     cfg = compose([*spec["overrides"], f"run_dir={spec['run_root']}-{os.getpid()}"])
     run = TrainingRun(cfg)
     probe = LoopProbe()

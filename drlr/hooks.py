@@ -26,18 +26,8 @@ from torchrl.trainers import Trainer, TrainerHookBase
 from drlr.checkpoint import rng_untouched
 from drlr.data import MixedSampler, as_transitions
 from drlr.interval_log import Weighted
+from drlr.run.hook_base import StatelessHook
 from drlr.updates import AlgorithmStepper
-
-
-class StatelessHook(TrainerHookBase):
-    """A hook whose state lives elsewhere (the run's checkpoint): nothing to save or load."""
-
-    def state_dict(self) -> dict:
-        return {}
-
-    def load_state_dict(self, state_dict: dict) -> None:
-        return None
-
 
 ACTING_KEYS = {
     "ref_selected": "acting/ref_selected",

@@ -19,7 +19,7 @@ from contextlib import contextmanager
 from pathlib import Path
 
 from drlr import DrlrError
-from drlr.run_dirs import existing_ancestor, writable
+from drlr.files.paths import existing_ancestor, writable
 
 
 def current_umask() -> int:

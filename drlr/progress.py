@@ -21,7 +21,8 @@ from typing import IO, Any
 from tensordict import TensorDictBase
 from torchrl.trainers import Trainer
 
-from drlr.hooks import EvalCheckpointHook, StatelessHook
+from drlr.hooks import EvalCheckpointHook
+from drlr.run.hook_base import StatelessHook
 
 LINES = 20  # plain progress lines per run, at most
 

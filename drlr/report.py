@@ -24,10 +24,10 @@ from typing import Any
 import numpy as np
 
 from drlr import DrlrError
+from drlr.files.paths import safe_name
 from drlr.report_data import Pending, Run, export_run, load_runs, write_pending
 from drlr.report_figures import diagnostics, learning_curves, sample_efficiency
 from drlr.report_stats import Estimate, estimate, first_reaching, probability_of_improvement
-from drlr.sweep import safe_name
 
 # The paper's Table eval_reward: mean eval return at the last step, 5 episodes, 350k frames (drawer).
 PUBLISHED: dict[tuple[str, str], float] = {

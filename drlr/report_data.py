@@ -29,7 +29,7 @@ import numpy as np
 import yaml
 
 from drlr import DrlrError
-from drlr.sweep import SWEEP_FILE, cell_state, checkpoint_frames, load_record
+from drlr.sweep.record import SWEEP_FILE, cell_state, checkpoint_frames, load_record
 from drlr.yaml_files import read_yaml
 
 LABELS_FILE = "labels.yaml"

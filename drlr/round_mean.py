@@ -22,7 +22,7 @@ from __future__ import annotations
 import torch
 from torchrl.trainers import Trainer
 
-from drlr.hooks import StatelessHook
+from drlr.run.hook_base import StatelessHook
 
 
 class RoundMean:

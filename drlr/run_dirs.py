@@ -20,35 +20,15 @@ from pathlib import Path
 from typing import Any
 
 from drlr import DrlrError
+from drlr.files.paths import existing_ancestor, safe_name, writable
 
 
 def default_run_dir(cfg: Any) -> Path:
     """``runs/<env>-<algo>-s<seed>-<time>``: the run dir of a run given no ``run_dir``; names
     made filesystem-safe (a gymnasium ``module:id`` env gives ``module_id``)."""
-    from drlr.sweep import safe_name
-
     stamp = f"{dt.datetime.now():%Y%m%d-%H%M%S}"
     env, algo = safe_name(str(cfg.env.name)) or "env", safe_name(str(cfg.algo.name)) or "algo"
     return Path(f"runs/{env}-{algo}-s{cfg.seed}-{stamp}")
-
-
-def existing_ancestor(path: Path) -> Path:
-    """``path`` or its nearest ancestor that exists (absolute)."""
-    path = path.absolute()
-    while not path.exists() and path != path.parent:
-        path = path.parent
-    return path
-
-
-def writable(folder: Path) -> bool:
-    """Whether a file can be created in ``folder``: its permissions for this user and a
-    read-only mount. Nothing is created to find out, so a refused command leaves even the
-    folder's modification time unchanged."""
-    try:
-        read_only = bool(os.statvfs(folder).f_flag & os.ST_RDONLY)
-    except OSError:
-        return False
-    return not read_only and os.access(folder, os.W_OK | os.X_OK)
 
 
 def check_run_dir(path: str | os.PathLike, resume: bool = False) -> None:

@@ -33,6 +33,7 @@ from torchrl.modules import Actor
 
 from drlr import DrlrError
 from drlr.critic_ensemble import stacked_critic
+from drlr.modules.tanh_gaussian import TanhGaussianHead
 
 RULES = ("drlr", "drlr_per_sample", "drlr_nearest", "ibrl", "ibrl_soft", "none")
 # Rules whose reference values come from demo states, not from the states at hand.
@@ -344,7 +345,7 @@ class ActionSelector(TensorDictModuleBase):
 
     def _pi(self, flat: TensorDictBase, obs: torch.Tensor) -> torch.Tensor:
         """pi's action: under random exploration, for drlr's tanh-Gaussian actor, drawn from its
-        network's loc and scale (:meth:`~drlr.losses.tanh_gaussian.TanhGaussianHead.sample`: the
+        network's loc and scale (:meth:`~drlr.modules.tanh_gaussian.TanhGaussianHead.sample`: the
         same numbers as TorchRL's ``rsample``, without the distribution); else through the
         policy module."""
         if exploration_type() is ExplorationType.RANDOM:
@@ -354,8 +355,6 @@ class ActionSelector(TensorDictModuleBase):
         return self.rl_policy(flat.copy()).get(self.action_key)
 
     def _pi_head(self):
-        from drlr.losses.tanh_gaussian import TanhGaussianHead  # drlr.losses imports this module
-
         cached = self.__dict__.get("_pi_head_cache")
         if cached is None or cached[0] is not self.rl_policy:
             cached = (self.rl_policy, TanhGaussianHead.of(self.rl_policy, self.observation_key))

@@ -21,7 +21,7 @@ from typing import Any
 from torchrl.trainers import Trainer
 
 from drlr.checkpoint import checkpoint_name
-from drlr.hooks import StatelessHook
+from drlr.run.hook_base import StatelessHook
 
 SIGNALS = (signal.SIGTERM, signal.SIGINT)
 

@@ -13,7 +13,7 @@ from torchrl.objectives.sac import compute_rsample_log_prob
 from torchrl.objectives.utils import distance_loss
 
 from drlr.losses.bootstrap import BootstrapSelectionMixin, SelectionKeys
-from drlr.losses.tanh_gaussian import TanhGaussianHead
+from drlr.modules.tanh_gaussian import TanhGaussianHead
 from drlr.selection import ensemble_q
 
 ACTOR_Q_REDUCTIONS = ("min", "mean")
@@ -131,7 +131,7 @@ class DRLRLoss(BootstrapSelectionMixin, SACLoss):
     def _pi_sample(self, tensordict: TensorDictBase) -> tuple[torch.Tensor, torch.Tensor]:
         """A reparameterised action of pi and its log-prob at the rows' observations.
 
-        Through :class:`~drlr.losses.tanh_gaussian.TanhGaussianHead` when the actor is drlr's
+        Through :class:`~drlr.modules.tanh_gaussian.TanhGaussianHead` when the actor is drlr's
         tanh-Gaussian (the same numbers as TorchRL's ``get_dist`` path, without building the
         distribution), else through TorchRL's ``get_dist`` on a shallow copy of the rows.
         """

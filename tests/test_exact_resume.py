@@ -22,7 +22,7 @@ from tensordict import TensorDict
 from drlr.checkpoint import load_state, write_manifest
 from drlr.cli import main
 from drlr.safe_io import is_safe_pt, load_pt
-from drlr.sweep import checkpoint_frames
+from drlr.sweep.record import checkpoint_frames
 
 TOTAL = 600
 RUN = [

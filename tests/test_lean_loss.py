@@ -1,4 +1,4 @@
-"""drlr's tensor paths in the SAC loss compute TorchRL's numbers (losses/tanh_gaussian.py, losses/drlr.py)."""
+"""drlr's tensor paths in the SAC loss compute TorchRL's numbers (drlr/modules/tanh_gaussian.py, losses/drlr.py)."""
 
 from __future__ import annotations
 
@@ -14,7 +14,7 @@ from torchrl.objectives import SACLoss, ValueEstimators
 from torchrl.objectives.sac import compute_rsample_log_prob
 
 from drlr.losses import DRLRLoss
-from drlr.losses.tanh_gaussian import TanhGaussianHead
+from drlr.modules.tanh_gaussian import TanhGaussianHead
 from drlr.nets import make_critic, make_deterministic_actor, make_sac_actor
 from drlr.selection import ActionSelector
 

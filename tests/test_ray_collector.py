@@ -104,7 +104,7 @@ SWEEP_CELL = [
 
 def test_a_sweep_through_the_ray_launcher_completes_and_reports(local_cluster, tmp_path, capsys):
     from drlr.cli import main
-    from drlr.sweep import cell_state, checkpoint_frames
+    from drlr.sweep.record import cell_state, checkpoint_frames
 
     sweep_dir = tmp_path / "sweep"
     args = ["train", "-m", "seed=1,2", *SWEEP_CELL, "hydra/launcher=ray", "sweep.jobs=2"]

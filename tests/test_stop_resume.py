@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 from conftest import wait_while_running
 
-from drlr.sweep import checkpoint_frames
+from drlr.sweep.record import checkpoint_frames
 
 TINY = [
     "env=pendulum",

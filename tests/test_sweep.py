@@ -15,7 +15,8 @@ import yaml
 
 from drlr import DrlrError
 from drlr.cli import main
-from drlr.sweep import CellLock, cell_state, checkpoint_frames, parse_grid
+from drlr.sweep.grid import parse_grid
+from drlr.sweep.record import CellLock, cell_state, checkpoint_frames
 
 TINY = [
     "env=pendulum",

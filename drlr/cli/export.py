@@ -5,6 +5,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 from drlr import DrlrError
+from drlr.cli.args import parse_pairs
 
 DEFAULTS = {
     "checkpoint": None,
@@ -17,7 +18,6 @@ DEFAULTS = {
 
 
 def export_command(args: Sequence[str]) -> int:
-    from drlr.cli import parse_pairs
     from drlr.export import FORMATS, LATENCY_CALLS, TOLERANCE, export_policy
 
     opts, _ = parse_pairs(args, DEFAULTS, "export", passthrough=())

@@ -22,8 +22,6 @@ executes code from it (docs/security.md).
 from __future__ import annotations
 
 import argparse
-import logging
-import os
 import signal
 import sys
 from collections.abc import Callable, Sequence
@@ -32,31 +30,8 @@ from typing import Any
 import yaml
 
 from drlr import DrlrError, __version__
-
-EXIT_BAD_INPUT = 2
-
-
-def parse_pairs(
-    args: Sequence[str],
-    allowed: dict[str, Any],
-    command: str,
-    passthrough: tuple[str, ...] = ("env.", "+env."),
-) -> tuple[dict[str, Any], list[str]]:
-    """``key=value`` arguments -> (values for ``allowed`` keys, pass-through Hydra overrides)."""
-    values, env_overrides = dict(allowed), []
-    for arg in args:
-        key, sep, raw = arg.partition("=")
-        if not sep:
-            raise DrlrError(f"bad argument {arg!r}: use key=value")
-        if key.startswith(passthrough):
-            env_overrides.append(arg)
-        elif key in allowed:
-            values[key] = yaml.safe_load(raw) if raw else None
-        else:
-            raise DrlrError(
-                f"unknown key {key!r}; known keys: {', '.join([*sorted(allowed), *(p + '<key>' for p in passthrough)])}"
-            )
-    return values, env_overrides
+from drlr.cli.args import EXIT_BAD_INPUT, parse_pairs
+from drlr.run.quiet import quiet_libraries
 
 
 def _option_types() -> dict[str, dict[str, Any]]:
@@ -115,7 +90,7 @@ def cmd_train(args: Sequence[str]) -> int:
     from drlr.trainer import TrainingRun
 
     if args and args[0] in ("-m", "--multirun"):
-        from drlr.sweep import run_sweep
+        from drlr.sweep.command import run_sweep
 
         return run_sweep(args[1:], ["drlr", "train", *args])
     allow_code, args = _allow_code(args)
@@ -313,7 +288,7 @@ def cmd_bench(args: Sequence[str]) -> int:
 
 
 def cmd_export(args: Sequence[str]) -> int:
-    from drlr.export_cli import export_command
+    from drlr.cli.export import export_command
 
     return export_command(args)
 
@@ -373,22 +348,6 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _quiet_libraries() -> None:
-    os.environ.setdefault("WANDB_SILENT", "true")
-    os.environ.setdefault("MUJOCO_GL", "egl")
-    os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
-    # multiprocessing's resource tracker (a process of its own) warns about the collector's
-    # semaphores when a run stops after a dead worker; it still cleans them up.
-    os.environ.setdefault("PYTHONWARNINGS", "ignore:resource_tracker:UserWarning")
-    import torchrl  # noqa: F401  (configures its logger on import; quiet it afterwards)
-
-    logging.getLogger("torchrl").setLevel(logging.WARNING)
-    import warnings
-
-    warnings.filterwarnings("ignore", category=FutureWarning)
-    warnings.filterwarnings("ignore", category=DeprecationWarning)
-
-
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     ns, extra = parser.parse_known_args(argv)
@@ -399,7 +358,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if ns.command is None:
         parser.print_help()
         return EXIT_BAD_INPUT
-    _quiet_libraries()
+    quiet_libraries()
     handler = COMMANDS[ns.command][0]
     try:
         return handler(ns.args)
@@ -409,7 +368,3 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"drlr {ns.command}: interrupted; resume with resume=<run dir>", file=sys.stderr)
         return 130
-
-
-if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())

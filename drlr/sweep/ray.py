@@ -1,6 +1,6 @@
 """``hydra/launcher=ray`` for ``drlr train -m``: the sweep's cells as Ray tasks (docs/ray.md).
 
-Each cell runs as the local launcher runs it (:class:`drlr.sweep.LocalLauncher`): a plain ``drlr
+Each cell runs as the local launcher runs it (:class:`drlr.sweep.local.LocalLauncher`): a plain ``drlr
 train`` subprocess with one torch thread, its output in ``<sweep dir>/logs/<cell>.log``, its lock
 in ``.locks/``, resumed from its latest checkpoint when the sweep is run again; but inside a Ray
 task of one CPU (``sweep.jobs`` of them at once on the local cluster), on whichever node Ray
@@ -22,8 +22,8 @@ from pathlib import Path
 from typing import Any
 
 from drlr import DrlrError
-from drlr.sweep import CellResult
-from drlr.sweep import run_cell as run_local_cell
+from drlr.sweep.local import CellResult
+from drlr.sweep.local import run_cell as run_local_cell
 
 INSTALL_HINT = "pip install 'drlr[ray]'"
 
