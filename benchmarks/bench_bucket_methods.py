@@ -16,7 +16,7 @@ import time
 from pathlib import Path
 
 from drlr.config import compose
-from drlr.trainer import train
+from drlr.run.training import train
 
 
 def run(algo: str, seed: int, frames: int, root: Path) -> dict:

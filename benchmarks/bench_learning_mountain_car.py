@@ -18,7 +18,7 @@ from omegaconf import OmegaConf
 
 from drlr.config import compose
 from drlr.demos import record_demos
-from drlr.trainer import train
+from drlr.run.training import train
 
 
 def run(algo: str, seed: int, frames: int, root: Path, extra: list[str]) -> dict:

@@ -2,8 +2,8 @@
 
 A reference must not depend on luck: DRLR and IBRL act with it from the first step. For each
 variant (a name and ``ref.*`` overrides) and seed this trains the reference the way ``drlr train``
-does (``drlr.reference.train_reference`` on the task's shipped demos) and evaluates it alone,
-deterministically, with ``drlr.evaluation.evaluate``: bucket loading over 20 episodes in the sand
+does (``drlr.reference.policy.train_reference`` on the task's shipped demos) and evaluates it alone,
+deterministically, with ``drlr.run.evaluation.evaluate``: bucket loading over 20 episodes in the sand
 setting, open drawer over 10 episodes. Run::
 
     python benchmarks/bench_reference.py --env bucket_loading --seeds 0 10 11 12
@@ -17,12 +17,12 @@ import time
 
 import torch
 
-from drlr.config import compose
+from drlr.config import compose, plain
 from drlr.data import load_demos
 from drlr.envs import make_env
-from drlr.reference import task_ref_config, train_reference
-from drlr.reference_eval import reference_metrics
-from drlr.trainer import plain, shipped_demos
+from drlr.reference.policy import task_ref_config, train_reference
+from drlr.run.assembly import shipped_demos
+from drlr.run.reference_eval import reference_metrics
 
 EPISODES = {"bucket_loading": 20, "open_drawer": 10}
 ENV_OVERRIDES = {"bucket_loading": ["env.setting=sand"]}

@@ -16,7 +16,7 @@ net) in drlr's ``AlgorithmStepper``:
 Run by ``drlr bench``; by hand::
 
     python benchmarks/floor_sac.py --env-json '{"name": "HalfCheetah-v5"}' \
-        --algo-json "$(python -c 'import json; from drlr.config import compose; from drlr.trainer import plain; print(json.dumps(plain(compose(["algo=sac"]).algo)))')"
+        --algo-json "$(python -c 'import json; from drlr.config import compose; from drlr.config import plain; print(json.dumps(plain(compose(["algo=sac"]).algo)))')"
 
 prints ``BENCH_RESULT {json}`` (env steps/s, CPU ms per step, per-part ms per step).
 """

@@ -24,7 +24,7 @@ import time
 from pathlib import Path
 
 from drlr.config import compose
-from drlr.trainer import train
+from drlr.run.training import train
 
 TASK_METRIC = {"bucket_loading": "fill_rate", "open_drawer": "drawer_opening"}
 

@@ -14,7 +14,7 @@ The programs, per env:
   ``drlr``, ``ibrl_sac``, ``rlpd``; the ``algo=sac`` config) and ``benchmarks/floor_td3.py
   --reference`` (``floor_ibrl``, for ``ibrl`` and ``drlr_td3``: the ``algo=ibrl`` config, with
   IBRL's work for a frozen reference policy in acting and in the target);
-- drlr's own loop (:class:`drlr.trainer.TrainingRun`) for each algo: ``logger=csv``, no evaluation,
+- drlr's own loop (:class:`drlr.run.training.TrainingRun`) for each algo: ``logger=csv``, no evaluation,
   checkpoint or progress bar; ``init_random_frames`` is one collector batch, then ``warmup`` frames
   with updates, then the timed ``frames`` (collection + updates, every hook included).
 
@@ -179,15 +179,15 @@ def compose_for(env: str, algo: str, extra: Sequence[str] = ()):
 
 
 def replay_capacity(cfg) -> int:
-    from drlr.trainer import DEFAULT_REPLAY_CAPACITY
+    from drlr.run.assembly import DEFAULT_REPLAY_CAPACITY
 
     cap = cfg.replay.capacity or (cfg.env.get("task_defaults") or {}).get("replay_capacity")
     return int(cap or DEFAULT_REPLAY_CAPACITY)
 
 
 def floor_job(plan: Plan, env: str, floor: str) -> Job:
+    from drlr.config.compose import plain
     from drlr.losses.factory import resolve_entropy
-    from drlr.trainer import plain
 
     script, algo, extra = FLOORS[floor]
     cfg = compose_for(env, algo)
@@ -218,7 +218,7 @@ def floor_job(plan: Plan, env: str, floor: str) -> Job:
 
 
 def drlr_job(plan: Plan, env: str, algo: str, inputs: dict[str, str]) -> Job:
-    from drlr.trainer import needs_demos
+    from drlr.run.assembly import needs_demos
 
     cfg = compose_for(env, algo)
     total = plan.batch + plan.warmup + plan.frames
@@ -294,7 +294,7 @@ def record_random_demos(env: str, path: Path, rows: int, seed: int) -> Path:
 
 def prepare_inputs(plan: Plan, env: str) -> dict[str, str]:
     """Demos (shipped, else recorded) and a BC reference, for the algos that need them."""
-    from drlr.trainer import needs_demos, shipped_demos
+    from drlr.run.assembly import needs_demos, shipped_demos
 
     cfgs = [compose_for(env, a) for a in plan.algos]
     if not any(needs_demos(c) for c in cfgs):
@@ -314,7 +314,7 @@ def prepare_inputs(plan: Plan, env: str) -> dict[str, str]:
 
 
 def train_bench_reference(plan: Plan, env: str, demos: Path, out: Path) -> Path:
-    from drlr.reference_cli import train_reference_command
+    from drlr.reference.command import train_reference_command
 
     overrides = env_overrides(env)
     group = overrides[0].split("=", 1)[1]
@@ -501,7 +501,7 @@ def bench(opts: dict[str, Any], log: Callable[[str], None] = print) -> tuple[lis
 
 
 class LoopProbe:
-    """Per-part CPU time of a :class:`~drlr.trainer.TrainingRun`, measured by wrapping its objects.
+    """Per-part CPU time of a :class:`~drlr.run.training.TrainingRun`, measured by wrapping its objects.
 
     Parts nest (a part started inside another pauses it), so every part is self time and the parts
     never count the same CPU twice. Thread CPU time: a part's cost does not grow when another
@@ -600,7 +600,7 @@ def run_worker(spec: dict[str, Any]) -> dict[str, Any]:
     """Train drlr for ``spec['stop']`` frames, timing the frames after ``spec['start']``."""
     from drlr.config import compose
     from drlr.run.quiet import quiet_libraries
-    from drlr.trainer import TrainingRun
+    from drlr.run.training import TrainingRun
 
     quiet_libraries()
     cfg = compose([*spec["overrides"], f"run_dir={spec['run_root']}-{os.getpid()}"])

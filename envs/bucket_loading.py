@@ -343,7 +343,7 @@ class BucketLoadingEnv(EnvBase):
     def get_exact_state(self) -> dict[str, torch.Tensor]:
         """The state of every env (joints, soil, fill, phase, step, the episode's randomised
         quantities) and the noise generator, as tensors: :meth:`set_exact_state` continues the
-        episodes bitwise (:mod:`drlr.exact_resume`)."""
+        episodes bitwise (:mod:`drlr.run.exact_resume`)."""
         state = {k: getattr(self, k).clone() for k in _EXACT_KEYS}
         state["rng"] = self.rng.get_state()
         return state

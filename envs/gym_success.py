@@ -1,7 +1,7 @@
 """Read a gymnasium task's success flag from its ``info`` dict into drlr's ``success`` entry.
 
 drlr's training metrics, evaluation and end-of-run summary read the boolean ``success`` entry of
-the env's output (:mod:`drlr.hooks`, :mod:`drlr.evaluation`). Gymnasium tasks keep success in
+the env's output (:mod:`drlr.run.hooks`, :mod:`drlr.run.evaluation`). Gymnasium tasks keep success in
 ``info`` instead: gymnasium-robotics' ``is_success`` (a NumPy float32 0.0 / 1.0), the ``success``
 flag of many manipulation suites (a Python bool or float). :class:`SuccessReader` is a TorchRL
 info-dict reader that writes ``success = bool(value)`` for any of them: Python or NumPy bools,

@@ -265,7 +265,7 @@ class OpenDrawerEnv(EnvBase):
         """Every simulation's full MuJoCo integration state (``mjSTATE_INTEGRATION``: time, qpos,
         qvel, act, ctrl, solver warm start, ...), the accumulated joint targets, step counters,
         sticky success flags and the reset-noise generators: :meth:`set_exact_state` continues
-        the episodes bitwise (:mod:`drlr.exact_resume`). Tensors, ints and strings only."""
+        the episodes bitwise (:mod:`drlr.run.exact_resume`). Tensors, ints and strings only."""
         spec = mujoco.mjtState.mjSTATE_INTEGRATION
         sims = np.empty((self.num_envs, mujoco.mj_stateSize(self.model, spec)))
         for d, row in zip(self.datas, sims, strict=True):

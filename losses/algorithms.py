@@ -4,7 +4,7 @@ Each builder reads its ``algo`` config (``configs/algo/<name>.yaml``, every key 
 the :class:`~drlr.losses.factory.BuildContext` (reference policy, demo states, task defaults):
 
 - ``sac`` / ``td3``: :class:`DRLRLoss` / :class:`IBRLLoss` with no selection rule: TorchRL's SAC and
-  TD3 losses, with drlr's batched critic ensemble (:mod:`drlr.critic_ensemble`);
+  TD3 losses, with drlr's batched critic ensemble (:mod:`drlr.modules.critic_ensemble`);
 - ``drlr``: :class:`DRLRLoss` (SAC) with the paper's rule in the bootstrap and while acting (Ours_SAC);
 - ``ibrl_sac``: the same SAC loss with IBRL's per-sample rule (IBRL_SAC);
 - ``drlr_td3``: :class:`IBRLLoss` (TD3, RED-Q ensemble) with DRLR's rule (Ours_TD3);
@@ -47,7 +47,7 @@ from drlr.losses.factory import (
 )
 from drlr.losses.ibrl import IBRLLoss
 from drlr.losses.target_update import FusedSoftUpdate
-from drlr.nets import make_critic, make_deterministic_actor, make_sac_actor
+from drlr.modules.nets import make_critic, make_deterministic_actor, make_sac_actor
 from drlr.selection import (
     DEMO_RULES,
     METRICS,
@@ -101,7 +101,7 @@ def _policies(
 ) -> tuple[TensorDictModuleBase, TensorDictModuleBase, dict[str, TensorDictModuleBase]]:
     """Exploration policy, the RL policy evaluated alone, and every policy evaluation runs.
 
-    Every method is evaluated by the same protocol (:func:`drlr.evaluation.evaluate_policies`):
+    Every method is evaluated by the same protocol (:func:`drlr.run.evaluation.evaluate_policies`):
     ``rl`` (pi's deterministic action: what is deployed) and, with a reference policy, ``hybrid``
     (the selector under deterministic exploration, which adds no noise: IBRL's evaluation).
     """

@@ -30,8 +30,8 @@ from tensordict.utils import NestedKey
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from drlr import DrlrError
-from drlr.critic_ensemble import stacked_critic
-from drlr.reference_actions import NEXT_REF_ACTION
+from drlr.data.reference_actions import NEXT_REF_ACTION
+from drlr.modules.critic_ensemble import stacked_critic
 from drlr.selection import (
     DEMO_RULES,
     check_rule,
@@ -103,7 +103,7 @@ class BootstrapSelectionMixin:
     def _make_vmap(self) -> None:
         """TorchRL's vmapped critic calls, replaced by batched matmuls where the critic allows.
 
-        See :mod:`drlr.critic_ensemble`: same function, same stacked parameters, no ``vmap``.
+        See :mod:`drlr.modules.critic_ensemble`: same function, same stacked parameters, no ``vmap``.
         """
         super()._make_vmap()
         stacked = stacked_critic(self.qvalue_network)
@@ -338,7 +338,7 @@ class BootstrapSelectionMixin:
 
     def _mu_next(self, tensordict: TensorDictBase, next_obs: torch.Tensor) -> torch.Tensor:
         """mu(s_{t+1}) of the rows: their stored ``("next", "ref_action")``
-        (:mod:`drlr.reference_actions`, written once when the transition was stored) where the
+        (:mod:`drlr.data.reference_actions`, written once when the transition was stored) where the
         batch holds it, else computed."""
         stored = tensordict.get(NEXT_REF_ACTION, None)
         return self._mu(next_obs) if stored is None else stored
@@ -352,7 +352,7 @@ class BootstrapSelectionMixin:
         demo rows' next states (split off by :meth:`_forward_mixed`, or the rows of this batch
         whose ``online`` weight is 0), else ``compare_batch_size`` states drawn from ``demo_states``.
         mu(s'_j) is the demo rows' stored ``("next", "ref_action")`` where the batch holds it
-        (:mod:`drlr.reference_actions`), else computed.
+        (:mod:`drlr.data.reference_actions`), else computed.
         """
         if self.rule == "drlr_nearest":
             demo = nearest_demo_states(next_obs, self.demo_states, self.k, self.whitener)

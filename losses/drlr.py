@@ -61,7 +61,7 @@ class DRLRLoss(BootstrapSelectionMixin, SACLoss):
         >>> import torch
         >>> from tensordict import TensorDict
         >>> from torchrl.data import Bounded
-        >>> from drlr.nets import make_sac_actor, make_critic, make_deterministic_actor
+        >>> from drlr.modules.nets import make_sac_actor, make_critic, make_deterministic_actor
         >>> from drlr.losses import DRLRLoss
         >>> spec = Bounded(-torch.ones(2), torch.ones(2), (2,))
         >>> loss = DRLRLoss(make_sac_actor(3, spec), make_critic(3, 2), make_deterministic_actor(3, spec))

@@ -36,7 +36,7 @@ from torchrl.modules import AdditiveGaussianModule
 from torchrl.objectives import LossModule, SACLoss, SoftUpdate
 
 from drlr import DrlrError
-from drlr.nets import NetConfig
+from drlr.modules.nets import NetConfig
 
 
 @dataclass

@@ -34,7 +34,7 @@ class IBRLLoss(BootstrapSelectionMixin, TD3Loss):
     Time-limit truncation is bootstrapped through. The actor maximises the min over the ensemble
     (``actor_q_reduction="min"``, the default, as IBRL does), the mean (RED-Q) or TD3's first
     critic (``"first"``). Actor dropout and LayerNorm critics come from the networks
-    (:class:`drlr.nets.NetConfig`); the target actor runs with dropout as in IBRL. Demo rows
+    (:class:`drlr.modules.nets.NetConfig`); the target actor runs with dropout as in IBRL. Demo rows
     (``is_demo``) are split off before the loss terms unless ``demos_in_loss`` (or
     ``demos_in_critic``: the critic only). ``bc_weight`` > 0 adds the Q-filtered behaviour-cloning
     term ``loss_bc`` (Nair et al. 2018; see :class:`~drlr.losses.DRLRLoss` and
@@ -47,7 +47,7 @@ class IBRLLoss(BootstrapSelectionMixin, TD3Loss):
         >>> import torch
         >>> from tensordict import TensorDict
         >>> from torchrl.data import Bounded
-        >>> from drlr.nets import make_critic, make_deterministic_actor
+        >>> from drlr.modules.nets import make_critic, make_deterministic_actor
         >>> from drlr.losses import IBRLLoss
         >>> spec = Bounded(-torch.ones(2), torch.ones(2), (2,))
         >>> critics = [make_critic(3, 2) for _ in range(5)]

@@ -2,7 +2,7 @@
 
 ``record(algo, root, frames)`` trains ``algo`` on Pendulum (small nets, the shipped config
 otherwise, one seed, demos and a BC reference where the algo uses them) through
-:class:`drlr.trainer.TrainingRun` (the collector, the replay buffers, the trainer and its hooks)
+:class:`drlr.run.training.TrainingRun` (the collector, the replay buffers, the trainer and its hooks)
 and returns the logged training scalars and a fingerprint of the final weights.
 
 ``tests/data/learning_golden.json`` holds two kinds of record, compared by
@@ -45,7 +45,7 @@ from conftest import FAST  # noqa: E402
 from pendulum_demos import write_pendulum_demos  # noqa: E402
 
 from drlr.config import compose  # noqa: E402
-from drlr.trainer import TrainingRun  # noqa: E402
+from drlr.run.training import TrainingRun  # noqa: E402
 
 GOLDEN_PATH = Path(__file__).parent / "data" / "learning_golden.json"
 ALGOS = ("sac", "drlr", "ibrl_sac", "rlpd", "td3", "ibrl", "drlr_td3")

@@ -10,8 +10,8 @@ from torchrl.data import Bounded
 
 from drlr.data import DemoStorage, MixedSampler, as_transitions, make_online_replay, transitions
 from drlr.losses import ALGORITHMS, BuildContext, make_algorithm
-from drlr.nets import make_deterministic_actor
-from drlr.updates import AlgorithmStepper
+from drlr.modules.nets import make_deterministic_actor
+from drlr.run.updates import AlgorithmStepper
 
 SPEC = Bounded(-torch.ones(2), torch.ones(2), (2,))
 OBS = 3

@@ -26,7 +26,7 @@ from drlr.cli import main
 from drlr.config import compose
 from drlr.data import load_demos, write_minari
 from drlr.envs import make_env
-from drlr.trainer import train
+from drlr.run.training import train
 
 TINY = [
     *FAST,
@@ -573,11 +573,11 @@ def test_the_battery_has_at_least_40_cases():
 
 
 def test_schema_choices_match_the_code_that_reads_them():
-    from drlr import config_schema as s
     from drlr.collectors.factory import COLLECTOR_KINDS
+    from drlr.config import schema as s
     from drlr.data import REPLAY_STORAGES
-    from drlr.loggers import BACKENDS
-    from drlr.reference import KINDS
+    from drlr.reference.policy import KINDS
+    from drlr.run.loggers import BACKENDS
     from drlr.selection import METRICS, RULES
 
     def accepted(model, key, values):
@@ -612,7 +612,7 @@ def test_a_python_run_that_cannot_be_built_leaves_no_run_dir(world, tmp_path):
     """TrainingRun from Python: a build refused after the run dir was made removes it again, so
     the same run_dir works once the input is fixed (the CLI did this; the API left a husk)."""
     from drlr import DrlrError
-    from drlr.trainer import TrainingRun
+    from drlr.run.training import TrainingRun
 
     run_dir = tmp_path / "r"
     base = [*TINY, "algo=drlr", f"demos.path={world.path('good_npz')}", f"run_dir={run_dir}"]

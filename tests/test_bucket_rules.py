@@ -52,7 +52,7 @@ def test_success_is_the_outcome_set_at_the_last_step_only():
 
 def test_shipped_demos_follow_the_default_rule():
     from drlr.data import load_demos
-    from drlr.trainer import shipped_demos
+    from drlr.run.assembly import shipped_demos
 
     env = make_bucket_loading_env(num_envs=1, seed=0)
     obs_shape, act_shape = env.observation_spec["observation"].shape[1:], (3,)

@@ -7,7 +7,8 @@ import pytest
 import torch
 
 from drlr import DrlrError
-from drlr.checkpoint import (
+from drlr.cli import main
+from drlr.run.checkpoint import (
     convert_run,
     latest_checkpoint,
     load_state,
@@ -15,7 +16,6 @@ from drlr.checkpoint import (
     save_checkpoint,
     set_rng_state,
 )
-from drlr.cli import main
 
 
 def _state(frames, **extra):

@@ -4,8 +4,8 @@ import pytest
 import torch
 from tensordict import TensorDict
 
-from drlr.critic_ensemble import stacked_critic
-from drlr.nets import NetConfig, make_critic
+from drlr.modules.critic_ensemble import stacked_critic
+from drlr.modules.nets import NetConfig, make_critic
 from drlr.selection import critic_values
 
 
@@ -69,10 +69,10 @@ def _train_sac(monkeypatch, fast: bool, steps: int = 15):
     from torchrl.data import Bounded
 
     import drlr.losses.bootstrap as bootstrap
-    import drlr.selection as selection
+    import drlr.selection.rules as selection
     from drlr.data import MixedSampler, as_transitions, make_online_replay, transitions
     from drlr.losses import make_algorithm
-    from drlr.updates import AlgorithmStepper
+    from drlr.run.updates import AlgorithmStepper
 
     if not fast:  # the vmap path TorchRL uses, for comparison
         monkeypatch.setattr(bootstrap, "stacked_critic", lambda critic: None)
@@ -109,7 +109,7 @@ def test_target_value_evaluates_only_the_random_pair():
     from torchrl.data import Bounded
 
     from drlr.losses import DRLRLoss
-    from drlr.nets import make_sac_actor
+    from drlr.modules.nets import make_sac_actor
     from drlr.selection import min_over_heads
 
     spec = Bounded(-torch.ones(2), torch.ones(2), (2,))

@@ -18,7 +18,7 @@ from drlr.diagnostics import (
     training_diagnostics,
 )
 from drlr.losses import Algorithm, DRLRLoss
-from drlr.nets import make_sac_actor
+from drlr.modules.nets import make_sac_actor
 
 SPEC = Bounded(-torch.ones(1), torch.ones(1), (1,))
 

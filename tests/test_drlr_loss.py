@@ -10,7 +10,7 @@ from torchrl.objectives.sac import compute_rsample_log_prob
 
 from drlr import DrlrError
 from drlr.losses import DRLRLoss
-from drlr.nets import NetConfig, make_sac_actor
+from drlr.modules.nets import NetConfig, make_sac_actor
 
 GAMMA, ALPHA, MU = 0.9, 0.5, 0.25
 SPEC = Bounded(-torch.ones(1), torch.ones(1), (1,))

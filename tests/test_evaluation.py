@@ -7,7 +7,7 @@ from tensordict.nn import TensorDictModule
 from torch import nn
 
 from drlr.envs import make_env
-from drlr.evaluation import evaluate
+from drlr.run.evaluation import evaluate
 
 
 class PushAlongVelocity(nn.Module):
@@ -43,7 +43,7 @@ def test_video_of_the_first_episode(tmp_path):
 
 
 def test_every_policy_starts_from_the_same_states_and_lines_per_policy():
-    from drlr.evaluation import evaluate_policies, format_evaluations
+    from drlr.run.evaluation import evaluate_policies, format_evaluations
 
     env = make_env({"name": "Pendulum-v1", "max_episode_steps": 5}, seed=0)
 
@@ -70,15 +70,19 @@ def test_train_and_eval_count_success_at_the_episode_end_alike():
     """Success reached and lost again within an episode is a failure in both counts."""
     from tensordict import TensorDict
 
-    from drlr.evaluation import _episode_metrics
-    from drlr.hooks import ended_success
+    from drlr.run.evaluation import _episode_metrics
+    from drlr.run.hooks import ended_success
 
     def episode(flags):
         n = len(flags)
         done = torch.zeros(n, 1, dtype=torch.bool)
         done[-1] = True
-        nxt = {"reward": torch.zeros(n, 1), "success": torch.tensor(flags).reshape(n, 1),
-               "done": done, "terminated": torch.zeros(n, 1, dtype=torch.bool)}
+        nxt = {
+            "reward": torch.zeros(n, 1),
+            "success": torch.tensor(flags).reshape(n, 1),
+            "done": done,
+            "terminated": torch.zeros(n, 1, dtype=torch.bool),
+        }
         return TensorDict({"next": nxt}, [n])
 
     for flags, want in (([0, 1, 1, 0], 0.0), ([0, 0, 1, 1], 1.0), ([1, 0, 0, 1], 1.0)):

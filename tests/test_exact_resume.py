@@ -2,7 +2,7 @@
 
 Deterministic mode is the single-process collector with ``threads=1``; the project tasks save
 their state (``get_exact_state``), the checkpoint the collector's half-finished episode
-(:mod:`drlr.exact_resume`).
+(:mod:`drlr.run.exact_resume`).
 """
 
 from __future__ import annotations
@@ -19,9 +19,9 @@ import torch
 from conftest import wait_while_running
 from tensordict import TensorDict
 
-from drlr.checkpoint import load_state, write_manifest
 from drlr.cli import main
-from drlr.safe_io import is_safe_pt, load_pt
+from drlr.files.safe_io import is_safe_pt, load_pt
+from drlr.run.checkpoint import load_state, write_manifest
 from drlr.sweep.record import checkpoint_frames
 
 TOTAL = 600

@@ -28,8 +28,8 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 from drlr.cli import main
 from drlr.config import compose
 from drlr.envs import make_env
-from drlr.inference import load_agent
-from drlr.trainer import TrainingRun
+from drlr.run.inference import load_agent
+from drlr.run.training import TrainingRun
 
 BASE = [
     *FAST,

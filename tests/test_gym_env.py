@@ -25,13 +25,13 @@ from tensordict.nn import TensorDictModule
 from drlr import DrlrError, DrlrWarning
 from drlr.cli import main
 from drlr.config import compose
+from drlr.config.compose import plain
 from drlr.data import load_demos, read_minari
 from drlr.envs import make_env, observation_layout
 from drlr.envs.callable_expert import CallableExpert
 from drlr.envs.gym_success import as_flag
-from drlr.evaluation import evaluate
-from drlr.hooks import collection_metrics
-from drlr.trainer import plain
+from drlr.run.evaluation import evaluate
+from drlr.run.hooks import collection_metrics
 
 TESTS = Path(__file__).parent
 MODULE, ID = "gym_test_tasks", "DrlrTestPoint-v0"
@@ -360,8 +360,10 @@ def test_reacher_expert_reaches_the_target():
 def test_default_run_dir_of_a_module_id_has_no_colon():
     from omegaconf import OmegaConf
 
-    from drlr.run_dirs import default_run_dir
+    from drlr.run.run_dirs import default_run_dir
 
-    cfg = OmegaConf.create({"env": {"name": "my_pkg.envs:Reach-v1"}, "algo": {"name": "sac"}, "seed": 3})
+    cfg = OmegaConf.create(
+        {"env": {"name": "my_pkg.envs:Reach-v1"}, "algo": {"name": "sac"}, "seed": 3}
+    )
     path = default_run_dir(cfg)
     assert ":" not in str(path) and path.name.startswith("my_pkg.envs_Reach-v1-sac-s3-")

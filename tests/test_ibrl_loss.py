@@ -10,7 +10,7 @@ from torch import nn
 from torchrl.data import Bounded
 
 from drlr.losses import BuildContext, IBRLLoss, make_algorithm
-from drlr.nets import NetConfig, make_deterministic_actor
+from drlr.modules.nets import NetConfig, make_deterministic_actor
 
 GAMMA, MU = 0.9, 0.25
 SPEC = Bounded(-torch.ones(1), torch.ones(1), (1,))

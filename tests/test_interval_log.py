@@ -1,4 +1,4 @@
-"""Training metrics are logged as their mean over the log interval (drlr.interval_log).
+"""Training metrics are logged as their mean over the log interval (drlr.run.interval_log).
 
 Hand-built sequences of batches whose interval mean differs from the last batch's value, through
 the real trainer class and TorchRL's CSV logger.
@@ -13,8 +13,8 @@ import torch
 from tensordict import TensorDict
 from torchrl.record.loggers import CSVLogger
 
-from drlr.hooks import phase_shares
-from drlr.interval_log import IntervalMeanTrainer, Weighted
+from drlr.run.hooks import phase_shares
+from drlr.run.interval_log import IntervalMeanTrainer, Weighted
 
 
 def _trainer(tmp_path, log_interval: int = 20) -> IntervalMeanTrainer:

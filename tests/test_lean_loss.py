@@ -14,8 +14,8 @@ from torchrl.objectives import SACLoss, ValueEstimators
 from torchrl.objectives.sac import compute_rsample_log_prob
 
 from drlr.losses import DRLRLoss
+from drlr.modules.nets import make_critic, make_deterministic_actor, make_sac_actor
 from drlr.modules.tanh_gaussian import TanhGaussianHead
-from drlr.nets import make_critic, make_deterministic_actor, make_sac_actor
 from drlr.selection import ActionSelector
 
 
@@ -63,8 +63,13 @@ def test_selector_acts_as_through_the_policy_module():
     actor, reference = make_sac_actor(5, spec), make_deterministic_actor(5, spec)
     loss = DRLRLoss(actor, make_critic(5, 2), reference, demo_states=torch.randn(30, 5))
     selector = ActionSelector(
-        actor, reference, loss.qvalue_network, loss.target_qvalue_network_params,
-        torch.randn(30, 5), compare_batch_size=8, mode="rl",
+        actor,
+        reference,
+        loss.qvalue_network,
+        loss.target_qvalue_network_params,
+        torch.randn(30, 5),
+        compare_batch_size=8,
+        mode="rl",
     )
     td = TensorDict({"observation": torch.randn(4, 5)}, [4])
     out = []

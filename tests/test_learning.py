@@ -1,7 +1,7 @@
 """Learning test: on MountainCarContinuous-v0 (sparse +100 at the flag) with 5 scripted-expert demos,
 DRLR reaches the flag within a small seeded budget where plain SAC without demos does not.
 
-Both runs use the trainer's public API (``drlr.config.compose`` + ``drlr.trainer.train``), the same
+Both runs use the trainer's public API (``drlr.config.compose`` + ``drlr.run.training.train``), the same
 seed, the same env-frame budget and the same network sizes; success is the evaluation success rate
 (reaching the flag terminates the episode). DRLR evaluates with the hybrid policy (the selector,
 deterministic), SAC with its mean action. The long version is ``benchmarks/learning_mountain_car.py``.
@@ -13,7 +13,7 @@ from omegaconf import OmegaConf
 
 from drlr.config import compose
 from drlr.demos import record_demos
-from drlr.trainer import train
+from drlr.run.training import train
 
 BUDGET = [
     "env=mountain_car",

@@ -3,7 +3,7 @@
 import pytest
 
 from drlr import DrlrError
-from drlr.loggers import make_logger, wandb_mode
+from drlr.run.loggers import make_logger, wandb_mode
 
 
 def test_auto_mode_is_offline_without_api_key(monkeypatch, tmp_path):
@@ -35,7 +35,7 @@ def test_unknown_backend_is_a_clear_error(tmp_path):
 
 
 def test_resume_drops_rows_after_the_checkpoint_and_a_cut_last_row(tmp_path):
-    from drlr.loggers import drop_scalars_after
+    from drlr.run.loggers import drop_scalars_after
 
     path = tmp_path / "metrics" / "scalars" / "train" / "loss.csv"
     path.parent.mkdir(parents=True)

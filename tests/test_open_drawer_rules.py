@@ -39,7 +39,7 @@ def test_the_original_terminate_rule_prefers_not_succeeding():
 
 def test_shipped_demos_hold_the_drawer_open_to_the_episode_end():
     from drlr.data import load_demos
-    from drlr.trainer import shipped_demos
+    from drlr.run.assembly import shipped_demos
 
     demos = load_demos(shipped_demos("open_drawer"), (23,), (9,))
     assert demos.shape[0] == 30 * 500 and not demos["next", "terminated"].any()

@@ -14,7 +14,7 @@ from pendulum_demos import write_pendulum_demos
 
 from drlr import DrlrError
 from drlr.config import compose
-from drlr.trainer import TrainingRun
+from drlr.run.training import TrainingRun
 
 DEMO_ROWS = 57  # write_pendulum_demos: 60 steps, 3 episodes; the loader keeps 57 transitions
 

@@ -13,7 +13,7 @@ import re
 from conftest import run_cli
 
 from drlr.config import compose
-from drlr.progress import LINES
+from drlr.run.progress import LINES
 
 SHRUNK = [
     "env=pendulum",

@@ -20,10 +20,10 @@ from torchrl.objectives.sac import compute_rsample_log_prob
 
 from drlr import DrlrError
 from drlr.data import DemoStorage, MixedSampler, as_transitions, make_online_replay, transitions
-from drlr.evaluation import evaluation_gaps
 from drlr.losses import BuildContext, DRLRLoss, IBRLLoss, make_algorithm
-from drlr.nets import NetConfig, make_deterministic_actor, make_sac_actor
-from drlr.updates import AlgorithmStepper
+from drlr.modules.nets import NetConfig, make_deterministic_actor, make_sac_actor
+from drlr.run.evaluation import evaluation_gaps
+from drlr.run.updates import AlgorithmStepper
 
 GAMMA, ALPHA, MU, W = 0.9, 0.5, 0.25, 2.0
 SPEC = Bounded(-torch.ones(1), torch.ones(1), (1,))

@@ -14,7 +14,7 @@ from conftest import FAST
 from pendulum_demos import write_pendulum_demos
 
 from drlr.config import compose
-from drlr.trainer import TrainingRun
+from drlr.run.training import TrainingRun
 
 ray = pytest.importorskip("ray", reason="pip install 'drlr[ray]'")
 
@@ -69,7 +69,7 @@ def test_stale_worker_weights_are_detected(local_cluster):
     from drlr.collectors import make_collector
     from drlr.collectors.ray import policy_hash
     from drlr.envs import EnvFactory
-    from drlr.nets import make_sac_actor
+    from drlr.modules.nets import make_sac_actor
 
     env_fn = EnvFactory({"name": "Pendulum-v1", "max_episode_steps": 50})
     env = env_fn()

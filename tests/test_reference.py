@@ -7,7 +7,7 @@ from torchrl.data import Bounded
 
 from drlr import DrlrError
 from drlr.data import fingerprint, transitions
-from drlr.reference import load_reference, save_reference, train_reference
+from drlr.reference.policy import load_reference, save_reference, train_reference
 
 SPEC = Bounded(-torch.ones(2), torch.ones(2), (2,))
 FAST = {"steps": 300, "lr": 3e-3, "batch_size": 128, "gamma": 0.5, "net": {"hidden": [32, 32]}}
@@ -111,7 +111,7 @@ def episodes_demos(n_ep=5, length=20, seed=0):
 
 
 def test_observation_and_action_normalisation():
-    from drlr.reference import Standardize, action_weights, bc_loss
+    from drlr.reference.policy import Standardize, action_weights, bc_loss
 
     s = torch.randn(500, 3) * torch.tensor([10.0, 0.1, 1.0]) + torch.tensor([5.0, -2.0, 0.0])
     norm = Standardize(3)
@@ -143,7 +143,7 @@ def test_normalisation_is_part_of_the_checkpoint(tmp_path):
 
 
 def test_episodes_split_whole_and_rotate_over_members():
-    from drlr.reference import episode_ids, split_episodes
+    from drlr.reference.policy import episode_ids, split_episodes
 
     demos = episodes_demos(n_ep=5, length=20)
     ids = episode_ids(demos)
@@ -161,7 +161,7 @@ def test_episodes_split_whole_and_rotate_over_members():
 
 
 def test_early_stopping_keeps_the_best_validation_step():
-    from drlr.reference import BestSnapshot, fit_bc
+    from drlr.reference.policy import BestSnapshot, fit_bc
 
     net = torch.nn.Linear(1, 1)
     best = BestSnapshot()
@@ -174,7 +174,7 @@ def test_early_stopping_keeps_the_best_validation_step():
     # a real fit: the restored net scores the best of the recorded validation losses
     demos = episodes_demos(n_ep=5, length=40)
     train, val = demos[:160], demos[160:]
-    from drlr.reference import bc_loss, build_reference
+    from drlr.reference.policy import bc_loss, build_reference
 
     mu = build_reference(FAST, 3, SPEC)
     cfg = {**FAST, "steps": 200, "val_interval": 20, "lr": 3e-2}
@@ -188,7 +188,7 @@ def test_early_stopping_keeps_the_best_validation_step():
 
 
 def test_ensemble_is_the_mean_of_its_members(tmp_path):
-    from drlr.reference import members
+    from drlr.reference.policy import members
 
     demos = episodes_demos(n_ep=4, length=32)
     cfg = {**FAST, "kind": "bc", "steps": 100, "ensemble": 3, "val_episodes": 1}
@@ -231,8 +231,8 @@ def test_a_run_logs_its_reference_alone_at_step_0_and_not_on_resume(tmp_path, ca
     from drlr.config import compose
     from drlr.demos import record_demos
     from drlr.envs import make_env
-    from drlr.reference_eval import reference_metrics
-    from drlr.trainer import TrainingRun
+    from drlr.run.reference_eval import reference_metrics
+    from drlr.run.training import TrainingRun
 
     env_cfg = OmegaConf.to_container(compose(["env=mountain_car"]).env, resolve=True)
     demos, _ = record_demos(env_cfg, 2, tmp_path / "demos", seed=0)
@@ -280,8 +280,8 @@ def test_a_run_logs_its_reference_alone_at_step_0_and_not_on_resume(tmp_path, ca
 
 def test_task_defaults_fill_the_reference_keys_left_null():
     from drlr.config import compose
-    from drlr.reference import task_ref_config
-    from drlr.trainer import plain
+    from drlr.config.compose import plain
+    from drlr.reference.policy import task_ref_config
 
     def noise(*overrides):
         cfg = compose(list(overrides))

@@ -13,16 +13,16 @@ from torchrl.data import Bounded
 
 from drlr.config import compose
 from drlr.data import DemoStorage, make_online_replay
-from drlr.losses import DRLRLoss, IBRLLoss
-from drlr.nets import NetConfig, make_deterministic_actor, make_sac_actor
-from drlr.reference_actions import (
+from drlr.data.reference_actions import (
     NEXT_REF_ACTION,
     StoreReferenceActions,
     holds_reference_actions,
     reference_actions,
 )
+from drlr.losses import DRLRLoss, IBRLLoss
+from drlr.modules.nets import NetConfig, make_deterministic_actor, make_sac_actor
+from drlr.run.training import TrainingRun
 from drlr.selection import reference_action
-from drlr.trainer import TrainingRun
 
 SPEC = Bounded(-torch.ones(1), torch.ones(1), (1,))
 MU = 0.25

@@ -11,8 +11,8 @@ import pytest
 import yaml
 
 from drlr.cli import main
-from drlr.report_data import load_runs
-from drlr.report_stats import estimate, first_reaching, probability_of_improvement
+from drlr.report.runs import load_runs
+from drlr.report.stats import estimate, first_reaching, probability_of_improvement
 
 STEPS = [1000, 2000, 3000, 4000]
 COSTS = {"drlr": {"utd": 1, "num_qvalue_nets": 2}, "ibrl": {"utd": 5, "num_qvalue_nets": 5}}
@@ -169,12 +169,12 @@ def test_bad_report_input_is_one_line(tmp_path, capsys, args, needle):
 
 
 def test_method_labels_keep_swept_algo_keys():
-    from drlr.report_data import method_label
+    from drlr.report.runs import method_label
 
     cell = ["env=open_drawer", "env.reward=sparse", "algo=drlr", "algo.bc_weight=1", "seed=10"]
     assert method_label("drlr", cell) == "drlr bc_weight=1"
     assert method_label("ibrl", ["env=bucket_loading", "algo=ibrl", "seed=11"]) == "ibrl"
-    from drlr.report_data import label_overrides
+    from drlr.report.runs import label_overrides
 
     common = ["total_frames=10000", "algo.utd=5", "eval.episodes=5"]
     assert method_label("drlr", label_overrides(common, cell)) == "drlr utd=5 bc_weight=1"
@@ -201,7 +201,7 @@ def test_exported_runs_under_results_are_not_git_ignored():
 
 def test_curves_say_when_no_run_has_a_hybrid(tmp_path, monkeypatch):
     """SAC or RLPD alone: the hybrid panels say that no run has the curve instead of staying blank."""
-    from drlr import report_figures
+    from drlr.report import figures as report_figures
 
     run = make_run(tmp_path / "runs", "drlr-10", "drlr", 10, 1.0, [0.0] * 4)
     for path in (run / "metrics" / "scalars" / "eval" / "hybrid").glob("*.csv"):

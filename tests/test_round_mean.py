@@ -5,7 +5,7 @@ from __future__ import annotations
 import torch
 from tensordict import TensorDict
 
-from drlr.round_mean import RoundMean
+from drlr.run.round_mean import RoundMean
 
 
 def torchrl_round_mean(steps: list[dict[str, torch.Tensor]]) -> dict[str, torch.Tensor]:
@@ -23,7 +23,10 @@ def torchrl_round_mean(steps: list[dict[str, torch.Tensor]]) -> dict[str, torch.
 
 def random_steps(n: int, keys=("loss_qvalue", "loss_actor", "alpha", "entropy"), seed=0):
     g = torch.Generator().manual_seed(seed)
-    return [{k: torch.randn((), generator=g) * 10 ** (i % 3) for i, k in enumerate(keys)} for _ in range(n)]
+    return [
+        {k: torch.randn((), generator=g) * 10 ** (i % 3) for i, k in enumerate(keys)}
+        for _ in range(n)
+    ]
 
 
 def test_packed_means_are_bitwise_torchrls():
@@ -65,7 +68,9 @@ def test_a_key_first_seen_mid_round_averages_from_there():
 
 
 def test_mixed_dtypes_are_averaged_key_by_key_without_promotion():
-    steps = [{"x": torch.tensor(1.0), "n": torch.tensor(2.0, dtype=torch.float64)} for _ in range(3)]
+    steps = [
+        {"x": torch.tensor(1.0), "n": torch.tensor(2.0, dtype=torch.float64)} for _ in range(3)
+    ]
     steps[1]["x"] = torch.tensor(4.0)
     mean = RoundMean()
     for values in steps:

@@ -24,13 +24,13 @@ from omegaconf import OmegaConf
 from pendulum_demos import write_pendulum_demos
 
 from drlr import DrlrError
-from drlr.checkpoint import write_manifest
 from drlr.cli import main
 from drlr.config import compose
 from drlr.data import TRANSITION_KEYS, write_minari
 from drlr.envs import make_env
-from drlr.safe_io import code_entries
-from drlr.trainer import TrainingRun, train
+from drlr.files.safe_io import code_entries
+from drlr.run.checkpoint import write_manifest
+from drlr.run.training import TrainingRun, train
 
 TRAIN = [
     *FAST,
@@ -307,7 +307,7 @@ def test_the_python_api_refuses_a_resumed_config_naming_code(trained, tmp_path):
 def test_a_saved_reference_follows_the_umask(trained, tmp_path, umask):
     """reference.pt (in a run, or `drlr ref train out=`) is written through a temporary file, whose
     0600 mode must not stay: it gets 0666 minus the umask, like the run's other files."""
-    from drlr.reference import load_reference, save_reference
+    from drlr.reference.policy import load_reference, save_reference
 
     env = make_env({"name": "Pendulum-v1"})
     spec = env.action_spec_unbatched

@@ -15,7 +15,7 @@ from drlr import DrlrError
 from drlr.diagnostics import DemoGaussian
 from drlr.envs import EnvFactory
 from drlr.losses import DRLRLoss
-from drlr.nets import NetConfig, make_sac_actor
+from drlr.modules.nets import NetConfig, make_sac_actor
 from drlr.selection import (
     ActionSelector,
     masked_mean,

@@ -8,8 +8,8 @@ import torch
 from torch import nn
 from torchrl.data import Bounded
 
-from drlr.reference import EnsembleMean, build_reference
-from drlr.stacked_members import StackedMembers
+from drlr.modules.stacked_members import StackedMembers
+from drlr.reference.policy import EnsembleMean, build_reference
 
 OBS, ACT = 23, 9
 
@@ -80,7 +80,7 @@ def test_dropout_members_are_not_stacked():
 def test_traced_export_keeps_the_member_graph():
     net = ensemble().requires_grad_(False)
     x = torch.randn(2, OBS)
-    traced = torch.jit.trace(net, x, check_trace=False)  # as drlr.export traces
+    traced = torch.jit.trace(net, x, check_trace=False)  # as drlr.export.writer traces
     net.members[1][1][0][0].bias.add_(1.0)
     # a trace of the stacked path would have frozen the stacked copy as constants
     assert "baddbmm" not in str(traced.graph)

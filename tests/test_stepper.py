@@ -10,7 +10,7 @@ from torchrl.data import Bounded
 from drlr import DrlrError
 from drlr.data import MixedSampler, as_transitions, make_online_replay
 from drlr.losses import make_algorithm
-from drlr.updates import AlgorithmStepper
+from drlr.run.updates import AlgorithmStepper
 
 SPEC = Bounded(-torch.ones(2), torch.ones(2), (2,))
 

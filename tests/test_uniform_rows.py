@@ -14,7 +14,7 @@ from torchrl.data import (
 from torchrl.envs.transforms import Compose, RewardScaling
 
 from drlr.data import DemoStorage, MixedSampler, make_online_replay
-from drlr.uniform_rows import mixed_uniform_rows, reads_uniform_rows, uniform_rows
+from drlr.data.uniform_rows import mixed_uniform_rows, reads_uniform_rows, uniform_rows
 
 
 def transitions(n: int, demo: bool = False, seed: int = 0) -> TensorDict:

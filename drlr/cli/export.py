@@ -18,7 +18,7 @@ DEFAULTS = {
 
 
 def export_command(args: Sequence[str]) -> int:
-    from drlr.export import FORMATS, LATENCY_CALLS, TOLERANCE, export_policy
+    from drlr.export.writer import FORMATS, LATENCY_CALLS, TOLERANCE, export_policy
 
     opts, _ = parse_pairs(args, DEFAULTS, "export", passthrough=())
     if not opts["checkpoint"]:

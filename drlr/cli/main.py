@@ -35,8 +35,8 @@ from drlr.run.quiet import quiet_libraries
 
 
 def _option_types() -> dict[str, dict[str, Any]]:
-    """The types of each command's ``key=value`` options (:mod:`drlr.config_schema`)."""
-    from drlr import config_schema as s
+    """The types of each command's ``key=value`` options (:mod:`drlr.config.schema`)."""
+    from drlr.config import schema as s
 
     seed = s.Int(0, 2**31 - 1)
     return {
@@ -53,14 +53,14 @@ def _option_types() -> dict[str, dict[str, Any]]:
 
 
 def _check_options(command: str, opts: dict[str, Any]) -> None:
-    from drlr.config_schema import validate_options
+    from drlr.config.schema import validate_options
 
     validate_options(command, opts, _option_types()[command])
 
 
 def _env_config(env: str | None, env_overrides: list[str], command: str) -> dict[str, Any]:
     from drlr.config import compose
-    from drlr.trainer import plain
+    from drlr.config.compose import plain
 
     if not env:
         raise DrlrError("env=<task> is required (e.g. env=bucket_loading)")
@@ -78,7 +78,7 @@ def _allow_code(args: Sequence[str]) -> tuple[bool, list[str]]:
 def _check_resumed_config(args: Sequence[str], allow_code: bool) -> None:
     """``resume=<run>``: the run's saved config may import code only with allow_code=true
     (checked before composing, so nothing of it is resolved first)."""
-    from drlr.run_config import require_resume_code_allowed
+    from drlr.config.run_config import require_resume_code_allowed
 
     resume = next((a.split("=", 1)[1] for a in args if a.startswith("resume=")), None)
     if resume:
@@ -87,7 +87,7 @@ def _check_resumed_config(args: Sequence[str], allow_code: bool) -> None:
 
 def cmd_train(args: Sequence[str]) -> int:
     from drlr.config import compose
-    from drlr.trainer import TrainingRun
+    from drlr.run.training import TrainingRun
 
     if args and args[0] in ("-m", "--multirun"):
         from drlr.sweep.command import run_sweep
@@ -106,7 +106,7 @@ def cmd_train(args: Sequence[str]) -> int:
             file=sys.stderr,
         )
         return 128 + int(getattr(signal.Signals, result["stopped_by"]))
-    from drlr.evaluation import format_evaluations
+    from drlr.run.evaluation import format_evaluations
 
     print(f"drlr: finished at {result['frames']} frames; last evaluation:")
     if not result["eval"]:
@@ -127,8 +127,8 @@ def cmd_train(args: Sequence[str]) -> int:
 
 
 def cmd_eval(args: Sequence[str]) -> int:
-    from drlr.evaluation import format_evaluations
-    from drlr.inference import evaluate_checkpoint
+    from drlr.run.evaluation import format_evaluations
+    from drlr.run.inference import evaluate_checkpoint
 
     opts, env_overrides = parse_pairs(
         args,
@@ -166,7 +166,7 @@ def cmd_eval(args: Sequence[str]) -> int:
 
 
 def cmd_convert(args: Sequence[str]) -> int:
-    from drlr.checkpoint import convert_run
+    from drlr.run.checkpoint import convert_run
 
     opts, _ = parse_pairs(args, {"checkpoint": None}, "convert", passthrough=())
     if not opts["checkpoint"]:
@@ -226,7 +226,7 @@ def cmd_demos(args: Sequence[str]) -> int:
 def cmd_expert(args: Sequence[str]) -> int:
     from drlr.demos import make_expert
     from drlr.envs import make_env
-    from drlr.evaluation import evaluate, format_metrics
+    from drlr.run.evaluation import evaluate, format_metrics
 
     allowed = {"env": None, "episodes": 50, "noise": 0.0, "quality": None, "seed": 0, "video": None}
     allowed["expert"] = None  # module:callable, a policy function (docs/envs/gym.md)
@@ -257,7 +257,7 @@ def cmd_expert(args: Sequence[str]) -> int:
 
 
 def cmd_ref(args: Sequence[str]) -> int:
-    from drlr.reference_cli import train_reference_command
+    from drlr.reference.command import train_reference_command
 
     if not args or args[0] != "train":
         raise DrlrError("use `drlr ref train env=<task> demos=<dataset> [ref=bc|td3bc out=<file>]`")
@@ -271,7 +271,7 @@ def cmd_ref(args: Sequence[str]) -> int:
 
 
 def cmd_report(args: Sequence[str]) -> int:
-    from drlr.report import report_command
+    from drlr.report.command import report_command
 
     path = report_command(args)
     print(f"drlr: report written to {path} (figures and summary.csv beside it)")

@@ -55,7 +55,7 @@ class TanhGaussianHead:
         cls, actor: TensorDictModuleBase, obs_key: str = "observation"
     ) -> TanhGaussianHead | None:
         """The head of a TorchRL ``ProbabilisticActor`` over ``TanhNormal`` whose first module
-        maps ``obs_key`` to ``(loc, scale)`` (:func:`drlr.nets.make_sac_actor`); None otherwise."""
+        maps ``obs_key`` to ``(loc, scale)`` (:func:`drlr.modules.nets.make_sac_actor`); None otherwise."""
         if not isinstance(actor, ProbabilisticActor) or len(actor.module) != 2:
             return None
         params_module, dist_module = actor.module[0], actor.module[1]

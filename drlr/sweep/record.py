@@ -14,8 +14,8 @@ from typing import Any
 import yaml
 
 from drlr import DrlrError, __version__
+from drlr.files.yaml_files import read_yaml
 from drlr.sweep.grid import Grid
-from drlr.yaml_files import read_yaml
 
 SWEEP_FILE = "sweep.yaml"
 

@@ -1,0 +1,182 @@
+"""The report's figures (Matplotlib, Agg): PNG files of a fixed size, readable without drlr.
+
+- ``curves-<task>.png``: eval return and success over frames, RL policy alone and hybrid,
+  methods overlaid, mean over seeds with a 95 % bootstrap band;
+- ``sample_efficiency.png``: frames until the RL policy's eval success first reaches the
+  threshold, one dot per seed (hollow at the budget where never reached: censored);
+- ``diagnostics-<task>.png``: the paper's diagnostics: reference-selection fraction (acting and
+  bootstrap), Q'(s', mu(s')) against Q'(s', pi(s')) at the bootstrap, the Q-return bias on
+  evaluation episodes, and the Mahalanobis distance of replay states to the demo Gaussian.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from drlr.report.runs import Run
+from drlr.report.stats import bootstrap_band, first_reaching
+
+FIGSIZE, DPI = (12.0, 8.0), 100  # 1200 x 800 pixels
+CURVES = [
+    ("eval/rl/return", "RL policy alone: eval return"),
+    ("eval/hybrid/return", "hybrid (selector): eval return"),
+    ("eval/rl/success", "RL policy alone: eval success"),
+    ("eval/hybrid/success", "hybrid (selector): eval success"),
+]
+DIAGNOSTICS = [
+    (
+        ("acting/ref_selected", "bootstrap_ref_selected"),
+        "reference selected (solid: acting, dashed: bootstrap)",
+    ),
+    (("bootstrap_q_ref", "bootstrap_q_rl"), "Q'(s', mu(s')) solid vs Q'(s', pi(s')) dashed"),
+    (("eval/rl/q_return_bias",), "Q-return bias of the RL policy (eval)"),
+    (("demo_mahalanobis",), "Mahalanobis distance of replay states to demos"),
+]
+
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def aligned(runs: Sequence[Run], name: str) -> tuple[np.ndarray, np.ndarray] | None:
+    """(grid, values [runs, grid]): each run's series interpolated onto the union of its steps up
+    to the shortest run's last step; None when fewer than two points are shared."""
+    series = [r.series(name) for r in runs]
+    series = [(s, v) for s, v in series if s.size]
+    if not series:
+        return None
+    end = min(s.max() for s, _ in series)
+    grid = np.unique(np.concatenate([s[s <= end] for s, _ in series]))
+    if grid.size < 2:
+        return None
+    return grid, np.stack([np.interp(grid, s, v) for s, v in series])
+
+
+def _by_method(runs: Sequence[Run]) -> dict[str, list[Run]]:
+    out: dict[str, list[Run]] = {}
+    for run in runs:
+        out.setdefault(run.method, []).append(run)
+    return out
+
+
+def _colours(methods: Sequence[str]) -> dict[str, str]:
+    cycle = ["#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#17becf", "#7f7f7f"]
+    return {m: cycle[i % len(cycle)] for i, m in enumerate(sorted(methods))}
+
+
+def _band(ax, runs: Sequence[Run], name: str, colour: str, label: str, style: str = "-") -> None:
+    data = aligned(runs, name)
+    if data is None:
+        return
+    grid, values = data
+    mean, lo, hi = bootstrap_band(values)
+    ax.plot(grid, mean, style, color=colour, label=f"{label} (n={values.shape[0]})")
+    ax.fill_between(grid, lo, hi, color=colour, alpha=0.15, linewidth=0)
+
+
+def _finish(fig, path: Path) -> Path:
+    fig.savefig(path, dpi=DPI)
+    _plt().close(fig)
+    return path
+
+
+def _panels(runs: Sequence[Run]):
+    """A 2 x 2 figure, the runs grouped by method, and a colour per method."""
+    fig, axes = _plt().subplots(2, 2, figsize=FIGSIZE, dpi=DPI)
+    groups = _by_method(runs)
+    return fig, axes, groups, _colours(groups)
+
+
+def learning_curves(task: str, runs: Sequence[Run], path: Path) -> Path:
+    fig, axes, groups, colours = _panels(runs)
+    for ax, (name, title) in zip(axes.flat, CURVES, strict=True):
+        for method, group in sorted(groups.items()):
+            _band(ax, group, name, colours[method], method)
+            if "hybrid" in name:  # the reference alone, evaluated before RL starts (frame 0)
+                ref = [
+                    v for r in group if (v := r.last(f"ref/{name.rsplit('/', 1)[1]}")) is not None
+                ]
+                if ref:
+                    ax.plot(
+                        0,
+                        np.mean(ref),
+                        "x",
+                        color=colours[method],
+                        markersize=9,
+                        label=f"{method}: reference alone",
+                    )
+        ax.set_title(title, fontsize=10)
+        ax.set_xlabel("env frames")
+        ax.grid(alpha=0.3)
+        if "success" in name:
+            ax.set_ylim(-0.05, 1.05)
+        if not ax.lines:  # no method here acts with a selector (e.g. SAC, RLPD)
+            ax.text(
+                0.5,
+                0.5,
+                "no run has this curve",
+                transform=ax.transAxes,
+                ha="center",
+                va="center",
+                color="0.4",
+            )
+    axes.flat[0].legend(fontsize=8)
+    if axes.flat[1].lines:
+        axes.flat[1].legend(fontsize=8)
+    fig.suptitle(f"{task}: mean over seeds, 95 % bootstrap band")
+    fig.tight_layout()
+    return _finish(fig, path)
+
+
+def sample_efficiency(
+    runs: Sequence[Run], path: Path, threshold: float, metric: str = "eval/rl/success"
+) -> Path:
+    plt = _plt()
+    tasks = sorted({r.task for r in runs})
+    fig, axes = plt.subplots(1, max(1, len(tasks)), figsize=FIGSIZE, dpi=DPI, squeeze=False)
+    for ax, task in zip(axes[0], tasks, strict=False):
+        groups = _by_method([r for r in runs if r.task == task])
+        for row, (_method, group) in enumerate(sorted(groups.items())):
+            for k, run in enumerate(sorted(group, key=lambda r: r.seed)):
+                hit = first_reaching(*run.series(metric), threshold)
+                y = row + (k - (len(group) - 1) / 2) * 0.12
+                if hit is None:
+                    ax.plot(run.frames_done() or run.total_frames, y, "o", mfc="none", color="grey")
+                else:
+                    ax.plot(hit, y, "o", color="black")
+        ax.set_yticks(range(len(groups)), sorted(groups))
+        ax.set_ylim(-0.7, len(groups) - 0.3)
+        ax.set_xlim(left=0)
+        ax.set_xlabel(f"env frames until {metric} >= {threshold}")
+        ax.set_title(task, fontsize=10)
+        ax.grid(alpha=0.3)
+    fig.suptitle(
+        "Sample efficiency: one dot per seed; hollow = not reached within the run (censored)"
+    )
+    fig.tight_layout()
+    return _finish(fig, path)
+
+
+def diagnostics(task: str, runs: Sequence[Run], path: Path) -> Path:
+    fig, axes, groups, colours = _panels(runs)
+    for ax, (names, title) in zip(axes.flat, DIAGNOSTICS, strict=True):
+        for method, group in sorted(groups.items()):
+            for name, style in zip(names, ("-", "--"), strict=False):
+                label = method if style == "-" else f"{method} ({name})"
+                _band(ax, group, name, colours[method], label, style)
+        ax.set_title(title, fontsize=10)
+        ax.set_xlabel("env frames")
+        ax.grid(alpha=0.3)
+        if ax.lines:
+            ax.legend(fontsize=7)
+    fig.suptitle(f"{task}: diagnostics, mean over seeds, 95 % bootstrap band")
+    fig.tight_layout()
+    return _finish(fig, path)

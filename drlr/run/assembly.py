@@ -1,0 +1,140 @@
+"""Assembly helpers a run, ``drlr eval``, ``drlr export``, ``drlr bench`` and ``drlr ref train`` share: seeding,
+the run's demos and their prefill of the replay, the reference policy (loaded or trained), the algorithm."""
+
+from __future__ import annotations
+
+import random
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from omegaconf import DictConfig
+
+from drlr import DrlrError
+from drlr.config.compose import plain
+from drlr.data import (
+    fingerprint,
+    load_demos,
+)
+from drlr.envs import observation_layout
+from drlr.losses import Algorithm, BuildContext, make_algorithm
+
+DEFAULT_REPLAY_CAPACITY = 1_000_000
+
+
+def seed_everything(seed: int) -> None:
+    random.seed(seed)
+    np.random.seed(seed)
+    torch.manual_seed(seed)
+
+
+def shipped_demos(env_name: str) -> Path | None:
+    """The demo dataset that ships with drlr for a task, if any."""
+    from importlib.resources import files
+
+    path = Path(str(files("drlr.envs"))) / "demos" / env_name
+    return path if path.exists() else None
+
+
+def prefill_setting(cfg: DictConfig) -> int | str:
+    """``demos.prefill_replay``, else the algo's: ``"all"`` or a number of demo transitions."""
+    n = cfg.demos.prefill_replay
+    n = cfg.algo.get("prefill_replay", 0) if n is None else n
+    return "all" if n == "all" else int(n)
+
+
+def prefill_size(cfg: DictConfig, demo_rows: int) -> int:
+    """How many of the ``demo_rows`` demo transitions are copied into the online replay before
+    training. ``all`` is the authors' code (``algorithms/DRLR.py``, ``init()``): every transition
+    of the demo file; a number copies the first N rows (fewer if the demos have fewer)."""
+    n = prefill_setting(cfg)
+    return demo_rows if n == "all" else min(n, demo_rows)
+
+
+def prefill_replay(replay, demos, cfg: DictConfig, capacity: int) -> int:
+    """Copy :func:`prefill_size` demo transitions (tagged ``is_demo``) into the online replay, where
+    the critics and the actor train on them like on online rows; returns how many."""
+    n = prefill_size(cfg, demos.shape[0])
+    if n > capacity:
+        raise DrlrError(
+            f"the replay prefill ({n} demo transitions) exceeds the replay capacity {capacity}: "
+            f"raise replay.capacity or set demos.prefill_replay to at most {capacity}"
+        )
+    if n:
+        replay.extend(demos[:n].clone())
+    return n
+
+
+def random_frames(cfg: DictConfig) -> int:
+    """Uniform-random warm-up frames: ``init_random_frames``, else the algo's (0 with a reference)."""
+    n = cfg.init_random_frames
+    return int(cfg.algo.get("init_random_frames", 600) if n is None else n)
+
+
+def needs_demos(cfg: DictConfig) -> bool:
+    algo = cfg.algo
+    return bool(
+        algo.get("uses_reference", False) or algo.get("demo_batch_size", 0) or prefill_setting(cfg)
+    )
+
+
+def resolve_demo_path(cfg: DictConfig) -> Path:
+    path = cfg.demos.path or shipped_demos(cfg.env.name)
+    if path is None:
+        raise DrlrError(
+            f"algo={cfg.algo.name} needs demonstrations and none ship for env={cfg.env.name}: "
+            "record some with `drlr demos record` and pass demos.path=<dataset>"
+        )
+    return Path(path)
+
+
+def load_run_demos(cfg: DictConfig, obs_dim: int, action_shape: Any):
+    """The run's demo transitions, or None when the algorithm needs none.
+
+    ``action_shape``: the env's action spec (its box bounds the demo actions; ``demos.clip_actions``
+    clips instead of refusing) or a shape."""
+    if not needs_demos(cfg):
+        return None
+    layout = observation_layout(plain(cfg.env))  # how Dict demos are flattened, as the env
+    clip = bool(cfg.demos.get("clip_actions", False))
+    return load_demos(resolve_demo_path(cfg), (obs_dim,), action_shape, layout, clip)
+
+
+def run_reference(
+    cfg: DictConfig, run_dir: Path, demos, obs_dim: int, action_spec, train_missing: bool = True
+):
+    """Load the reference policy (config path, else the run's own), or train and save one.
+
+    ``train_missing=False`` (loading a trained agent): a run without its reference is refused
+    instead, since a new reference would not be the one the agent was trained with.
+    """
+    if not cfg.algo.get("uses_reference", False):
+        return None
+    from drlr.reference import policy as ref
+
+    fp = fingerprint(demos)
+    own = run_dir / "reference.pt"
+    path = cfg.reference.checkpoint or (own if own.exists() else None)
+    if path:
+        return ref.load_reference(path, obs_dim, action_spec, fingerprint=fp)
+    if not train_missing:
+        raise DrlrError(
+            f"{own} is missing: algo {cfg.algo.name!r} acts with the reference policy it was "
+            "trained with, and opening a run never writes into it: copy the run's reference.pt "
+            f"back, or train one with `drlr ref train env={cfg.env.name} demos=<the run's demos> "
+            "out=<file>` and pass it with reference.checkpoint=<file>"
+        )
+    ref_cfg = ref.task_ref_config(plain(cfg.ref), plain(cfg.env))
+    module = ref.train_reference(ref_cfg, demos, obs_dim, action_spec, seed=int(cfg.seed))
+    ref.save_reference(own, module, ref_cfg, fp, obs_dim, action_spec)
+    return module
+
+
+def build_algorithm(cfg: DictConfig, obs_dim: int, action_spec, demos, reference) -> Algorithm:
+    ctx = BuildContext(
+        task_defaults=plain(cfg.env.get("task_defaults") or {}),
+        demo_states=None if demos is None else demos["observation"],
+        reference=reference,
+    )
+    return make_algorithm(plain(cfg.algo), obs_dim, action_spec, ctx)

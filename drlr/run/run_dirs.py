@@ -1,0 +1,94 @@
+"""Where a training run writes, checked before it writes anything.
+
+:func:`check_run_dir` refuses, in one line with the fix, a ``run_dir`` that is a file (or lies
+under one), that cannot be written, that already holds a run (resume it instead), or that holds
+files without a checkpoint (a run stopped before its first checkpoint, or a folder of other
+files: reusing it would overwrite them). ``drlr train`` calls it before it builds anything and,
+when building the run fails with a :class:`~drlr.DrlrError`, removes the run dir it created
+(:func:`remove_if_created`), so a refused run leaves nothing behind. :class:`drlr.run.training.TrainingRun`
+does both (:func:`prepare_run_dir` first), for the command line and the Python API alike; a
+write refused where the checks could not tell (root on a read-only sysfs) becomes one line too
+(:func:`write_refused`).
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+import os
+import shutil
+from pathlib import Path
+from typing import Any
+
+from drlr import DrlrError
+from drlr.files.paths import existing_ancestor, safe_name, writable
+
+
+def default_run_dir(cfg: Any) -> Path:
+    """``runs/<env>-<algo>-s<seed>-<time>``: the run dir of a run given no ``run_dir``; names
+    made filesystem-safe (a gymnasium ``module:id`` env gives ``module_id``)."""
+    stamp = f"{dt.datetime.now():%Y%m%d-%H%M%S}"
+    env, algo = safe_name(str(cfg.env.name)) or "env", safe_name(str(cfg.algo.name)) or "algo"
+    return Path(f"runs/{env}-{algo}-s{cfg.seed}-{stamp}")
+
+
+def check_run_dir(path: str | os.PathLike, resume: bool = False) -> None:
+    """Refuse a run dir the run could not (or must not) write into; see the module docstring."""
+    path = Path(path)
+    key = "resume" if resume else "run_dir"
+    if path.exists() and not path.is_dir():
+        raise DrlrError(f"{key}={path} is a file, not a folder: choose another {key}")
+    base = existing_ancestor(path)
+    if not base.is_dir():
+        raise DrlrError(f"{key}={path}: {base} is a file, not a folder: choose another {key}")
+    if not writable(base):
+        raise DrlrError(
+            f"{key}={path}: {base} is not writable: choose a writable {key}"
+            + (" or copy the run somewhere writable and resume the copy" if resume else "")
+        )
+    if resume:
+        ckpts = path / "checkpoints"
+        if ckpts.is_dir() and not writable(ckpts):
+            raise DrlrError(
+                f"resume={path}: {ckpts} is not writable: copy the run and resume the copy"
+            )
+        return
+    if not path.is_dir():
+        return
+    if (path / "checkpoints").exists():
+        raise DrlrError(
+            f"{path} already holds a run: resume it with resume={path} or choose another run_dir"
+        )
+    if any(path.iterdir()):
+        raise DrlrError(
+            f"run_dir={path} holds files but no checkpoint (a run stopped before its first "
+            "checkpoint, or other files): delete it or choose another run_dir"
+        )
+
+
+def prepare_run_dir(cfg: Any, resume: str | os.PathLike | None) -> Path:
+    """The run's folder, checked (:func:`check_run_dir`): ``resume``, else ``cfg.run_dir``, else
+    :func:`default_run_dir`, which is then written into ``cfg`` (and its saved config.yaml)."""
+    from omegaconf import read_write
+
+    if not resume and not cfg.run_dir:
+        with read_write(cfg):
+            cfg.run_dir = str(default_run_dir(cfg))
+    path = Path(resume or cfg.run_dir)
+    check_run_dir(path, resume=bool(resume))
+    return path
+
+
+def write_refused(exc: BaseException, path: Path, resume: bool) -> DrlrError | None:
+    """One line for an ``OSError`` raised writing inside the run dir ``path``, else None."""
+    name = getattr(exc, "filename", None) if isinstance(exc, OSError) else None
+    if not name or not os.path.abspath(name).startswith(os.path.abspath(path)):
+        return None
+    key = "resume" if resume else "run_dir"
+    return DrlrError(f"{key}={path}: cannot write {name} ({exc.strerror}): choose a writable {key}")
+
+
+def remove_if_created(path: str | os.PathLike, existed: bool) -> None:
+    """Remove ``path`` when this command created it and it holds no checkpoint."""
+    path = Path(path)
+    if not existed and path.is_dir() and not (path / "checkpoints").exists():
+        shutil.rmtree(path, ignore_errors=True)
