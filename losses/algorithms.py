@@ -49,30 +49,32 @@ from drlr.losses.ibrl import IBRLLoss
 from drlr.losses.target_update import FusedSoftUpdate
 from drlr.modules.nets import make_critic, make_deterministic_actor, make_sac_actor
 from drlr.selection import (
-    DEMO_RULES,
     METRICS,
+    NEAREST_DEMOS,
+    NONE,
     ActionSelector,
     InferenceMode,
-    check_rule,
+    get_rule,
 )
 
 
 def _selection(algo_cfg: Mapping[str, Any], ctx: BuildContext) -> dict[str, Any]:
     """Selection keyword arguments shared by the loss and the selector; validates the context."""
-    rule = check_rule(algo_cfg.get("rule", "none"))
+    rule = algo_cfg.get("rule", "none")
+    side = get_rule(rule).side
     metric = algo_cfg.get("metric", "euclidean")
     if metric not in METRICS:
         raise DrlrError(f"unknown metric {metric!r}: choose one of {list(METRICS)}")
-    if rule != "none" and ctx.reference is None:
+    if side != NONE and ctx.reference is None:
         raise DrlrError(
             f"algo {algo_cfg['name']!r} needs a reference policy: pass ref=... or ref_ckpt=..."
         )
-    if rule in DEMO_RULES and ctx.demo_states is None:
+    if get_rule(rule).needs_demo_states and ctx.demo_states is None:
         raise DrlrError(
             f"algo {algo_cfg['name']!r} (rule {rule!r}) needs demonstrations: pass demos=..."
         )
     whitener = None
-    if rule == "drlr_nearest" and metric == "mahalanobis":
+    if side == NEAREST_DEMOS and metric == "mahalanobis":
         whitener = DemoGaussian(ctx.demo_states, algo_cfg.get("ridge", 1e-3)).whitener
     return {
         "rule": rule,
@@ -105,7 +107,7 @@ def _policies(
     ``rl`` (pi's deterministic action: what is deployed) and, with a reference policy, ``hybrid``
     (the selector under deterministic exploration, which adds no noise: IBRL's evaluation).
     """
-    if sel["rule"] == "none":
+    if get_rule(sel["rule"]).side == NONE:
         return rl_policy, actor, {"rl": actor}
     selector = ActionSelector(
         rl_policy,
@@ -158,7 +160,7 @@ def _sac_family(
     loss = DRLRLoss(
         actor,
         _critics(algo_cfg, obs_dim, act_dim, 2),
-        ctx.reference if sel["rule"] != "none" else None,
+        ctx.reference if get_rule(sel["rule"]).side != NONE else None,
         demo_states=ctx.demo_states,
         compare_batch_size=0 if use_batch_demos else algo_cfg.get("compare_batch_size", 128),
         demos_in_loss=algo_cfg.get("demos_in_loss", False),
@@ -200,7 +202,7 @@ def _td3_family(
     loss = IBRLLoss(
         actor,
         _critics(algo_cfg, obs_dim, act_dim, 5),
-        ctx.reference if sel["rule"] != "none" else None,
+        ctx.reference if get_rule(sel["rule"]).side != NONE else None,
         demo_states=ctx.demo_states,
         compare_batch_size=0 if use_batch_demos else algo_cfg.get("compare_batch_size", 128),
         demos_in_loss=algo_cfg.get("demos_in_loss", True),

@@ -33,9 +33,11 @@ from drlr import DrlrError
 from drlr.data.reference_actions import NEXT_REF_ACTION
 from drlr.modules.critic_ensemble import stacked_critic
 from drlr.selection import (
-    DEMO_RULES,
-    check_rule,
+    DEMO_SIDES,
+    NEAREST_DEMOS,
+    NONE,
     ensemble_q,
+    get_rule,
     masked_mean,
     min_over_heads,
     nearest_demo_states,
@@ -133,25 +135,25 @@ class BootstrapSelectionMixin:
         bc_weight: float = 0.0,
         bc_anneal: str = "none",
     ) -> None:
-        check_rule(rule)
+        side = get_rule(rule).side
         if bc_weight < 0:
             raise DrlrError(
                 f"bc_weight must be >= 0 (0 turns the Q-filtered BC term off), got {bc_weight}"
             )
         if bc_anneal not in BC_ANNEALS:
             raise DrlrError(f"unknown bc_anneal {bc_anneal!r}: use one of {BC_ANNEALS}")
-        if bc_anneal == "selection" and rule == "none":
+        if bc_anneal == "selection" and side == NONE:
             raise DrlrError(
                 "bc_anneal='selection' needs a selection rule (it scales by the reference-selection fraction)"
             )
-        if rule != "none" and reference is None:
+        if side != NONE and reference is None:
             raise DrlrError(f"selection rule {rule!r} needs a reference policy: train or load one")
-        if rule == "drlr_nearest" and demo_states is None:
-            raise DrlrError("selection rule 'drlr_nearest' needs the demo states (demo_states=...)")
+        if side == NEAREST_DEMOS and demo_states is None:
+            raise DrlrError(f"selection rule {rule!r} needs the demo states (demo_states=...)")
         if reference is not None:
             reference.requires_grad_(False)
         self.__dict__["reference"] = reference  # frozen, outside parameters() and state_dict()
-        self.rule, self.k, self.beta, self.num_min = rule, k, beta, num_min
+        self.rule, self.side, self.k, self.beta, self.num_min = rule, side, k, beta, num_min
         self.compare_batch_size, self.demos_in_loss = compare_batch_size, demos_in_loss
         self.demos_in_critic = demos_in_critic
         self.bc_weight, self.bc_anneal = float(bc_weight), bc_anneal
@@ -354,7 +356,7 @@ class BootstrapSelectionMixin:
         mu(s'_j) is the demo rows' stored ``("next", "ref_action")`` where the batch holds it
         (:mod:`drlr.data.reference_actions`), else computed.
         """
-        if self.rule == "drlr_nearest":
+        if self.side == NEAREST_DEMOS:
             demo = nearest_demo_states(next_obs, self.demo_states, self.k, self.whitener)
         elif self._demo_next_obs is not None and self._demo_next_obs.shape[0]:
             demo = self._demo_next_obs
@@ -388,15 +390,15 @@ class BootstrapSelectionMixin:
         n_heads = self.target_qvalue_network_params.batch_size[0]
         heads = random_heads(n_heads, self.num_min, next_obs.device)
         online = self._online_weight(tensordict)
-        if self.rule == "none" or self.rule in DEMO_RULES:
+        if self.side == NONE or self.side in DEMO_SIDES:
             q_rl = self._target_q(next_obs, a_rl, heads)
         else:
             q_rl_all = self._target_q_all(next_obs, a_rl)
             q_rl = min_over_heads(q_rl_all, self.num_min, heads)
-        if self.rule == "none":
+        if self.side == NONE:
             self._record(q_rl, None, torch.zeros_like(q_rl, dtype=torch.bool), online)
             return q_rl
-        if self.rule in DEMO_RULES:
+        if self.side in DEMO_SIDES:
             q_ref = self._demo_side(next_obs, heads, online)
             use_ref, q_ref_cmp = select_reference(
                 self.rule, q_rl, q_ref, rl_weight=online, beta=self.beta

@@ -578,14 +578,14 @@ def test_schema_choices_match_the_code_that_reads_them():
     from drlr.data import REPLAY_STORAGES
     from drlr.reference.policy import KINDS
     from drlr.run.loggers import BACKENDS
-    from drlr.selection import METRICS, RULES
+    from drlr.selection import METRICS, rule_names
 
     def accepted(model, key, values):
         return [v for v in values if not s.config_errors({key: v}, model)]
 
     assert accepted(s.CollectorConfig, "kind", COLLECTOR_KINDS) == list(COLLECTOR_KINDS)
     assert accepted(s.ReplayConfig, "storage", REPLAY_STORAGES) == list(REPLAY_STORAGES)
-    assert accepted(s.AlgoConfig, "rule", RULES) == list(RULES)
+    assert accepted(s.AlgoConfig, "rule", rule_names()) == list(rule_names())
     assert accepted(s.AlgoConfig, "metric", METRICS) == list(METRICS)
     assert accepted(s.RefConfig, "kind", KINDS) == list(KINDS)
     assert not s.config_errors({"backends": list(BACKENDS)}, s.LoggerConfig)

@@ -27,7 +27,7 @@ demos_in_loss: false       # demo rows only serve the comparison; critics train 
 grad_clip: 1.0             # gradient-norm clip per optimiser (authors' code)
 # selection (drlr.selection)
 uses_reference: true       # the trainer loads or trains a reference policy mu (ref=bc|td3bc)
-rule: drlr                 # drlr | drlr_per_sample | drlr_nearest | ibrl | ibrl_soft | none
+rule: drlr                 # a registered selection rule: drlr | drlr_per_sample | drlr_nearest | ibrl | ibrl_soft | none (drlr.selection.registry)
 beta: 10.0                 # Boltzmann inverse temperature of ibrl_soft
 k: 5                       # drlr_nearest: number of nearest demo states per state
 metric: euclidean          # drlr_nearest distance: euclidean | mahalanobis (demo Gaussian)

@@ -22,7 +22,7 @@ demos_in_loss: false       # demo rows only serve the comparison (paper)
 grad_clip: 1.0             # gradient-norm clip per optimiser (null = off)
 # selection (drlr.selection)
 uses_reference: true       # the trainer loads or trains a reference policy mu (ref=bc|td3bc)
-rule: drlr                 # drlr | drlr_per_sample | drlr_nearest | ibrl | ibrl_soft | none
+rule: drlr                 # a registered selection rule: drlr | drlr_per_sample | drlr_nearest | ibrl | ibrl_soft | none (drlr.selection.registry)
 beta: 10.0                 # Boltzmann inverse temperature of ibrl_soft (IBRL, state tasks: 10)
 k: 5                       # drlr_nearest: number of nearest demo states per state
 metric: euclidean          # drlr_nearest distance: euclidean | mahalanobis (demo Gaussian)

@@ -25,6 +25,7 @@ from pydantic import BaseModel, BeforeValidator, ConfigDict, ValidationError
 from pydantic_core import PydanticCustomError
 
 from drlr import DrlrError
+from drlr.selection.registry import rule_names
 
 # ------------------------------------------------------------------------------ value checks
 
@@ -110,6 +111,17 @@ def Choice(*options: Any, nullable: bool = False) -> Any:  # noqa: N802
         f"one of {', '.join(map(str, options))}",
         nullable,
     )
+
+
+def _validate_rule(value: Any) -> Any:
+    """A registered selection rule (:mod:`drlr.selection.registry`: read when the config is
+    checked, so rules registered by the caller count)."""
+    if value is None or (isinstance(value, str) and value in rule_names()):
+        return value
+    raise _fail(f"one of {', '.join(rule_names())} (the registered selection rules)")
+
+
+RegisteredRule = Annotated[Any, BeforeValidator(_validate_rule)]
 
 
 def IntList(lo: int = 1, allow_empty: bool = True) -> Any:  # noqa: N802
@@ -234,7 +246,7 @@ class AlgoConfig(_Group):
     policy_noise: Float(0) = None
     noise_clip: Float(0) = None
     uses_reference: Bool() = None
-    rule: Choice("drlr", "drlr_per_sample", "drlr_nearest", "ibrl", "ibrl_soft", "none") = None
+    rule: RegisteredRule = None
     beta: Float(0) = None
     k: Size = None
     metric: Choice("euclidean", "mahalanobis") = None

@@ -31,14 +31,20 @@ from torch import nn
 from torchrl.modules import Actor, ProbabilisticActor, TanhNormal
 
 from drlr import DrlrError
-from drlr.selection import ActionSelector, InferenceMode
+from drlr.selection import DEMO_MEAN, STATE, ActionSelector, InferenceMode, get_rule, rule_names
 
-# Rules the exported hybrid implements, and what it compares Q'(s, pi(s)) with.
-DEMO_VALUE_RULES = ("drlr", "drlr_per_sample")  # the stored demo-side value
-STATE_VALUE_RULES = (
-    "ibrl",
-    "ibrl_soft",
-)  # Q'(s, mu(s)); ibrl_soft acts greedily when deterministic
+# The exported hybrid implements the rules registered as exportable (a per-state q_ref > q_rl
+# when deterministic), compared with the stored demo-side value (side demo_mean) or with
+# Q'(s, mu(s)) (side state).
+EXPORT_SIDES = (DEMO_MEAN, STATE)
+
+
+def _exportable_rules() -> list[str]:
+    return [
+        name
+        for name in rule_names()
+        if get_rule(name).exportable and get_rule(name).side in EXPORT_SIDES
+    ]
 
 
 def frozen(module: nn.Module) -> nn.Module:
@@ -145,9 +151,9 @@ class HybridPolicyNet(nn.Module):
 def exportable_selector(selector: ActionSelector) -> None:
     """Refuse, with one line, a selector whose batch-of-one rule has no deterministic file form."""
     rule, n = selector.rule, selector.critic_params.batch_size[0]
-    if rule not in (*DEMO_VALUE_RULES, *STATE_VALUE_RULES):
+    if rule not in _exportable_rules():
         raise DrlrError(
-            f"policy=hybrid export supports the rules {[*DEMO_VALUE_RULES, *STATE_VALUE_RULES]}, "
+            f"policy=hybrid export supports the rules {_exportable_rules()}, "
             f"this run uses {rule!r}: export policy=rl"
         )
     if n > selector.num_min:
@@ -176,7 +182,7 @@ def hybrid_net(selector: ActionSelector, rl_policy: TensorDictModuleBase) -> Hyb
     critic = target_critic(selector.critic, selector.critic_params)
     reference = frozen(selector.reference.module)
     demo_value = None
-    if selector.rule in DEMO_VALUE_RULES:
+    if get_rule(selector.rule).side == DEMO_MEAN:
         demo_value = demo_side_value(selector, critic, reference)
         selector.demo_value.copy_(demo_value)
     return HybridPolicyNet(deterministic_net(rl_policy), reference, critic, demo_value)

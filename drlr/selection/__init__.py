@@ -1,12 +1,23 @@
 """Action selection: the rules (:mod:`drlr.selection.rules`, pure tensor functions) and
 :class:`ActionSelector` (:mod:`drlr.selection.selector`), which applies them while acting.
-The rules are listed in :mod:`drlr.selection.rules`.
+The rules are registered in :mod:`drlr.selection.registry` (name -> reference side + choice
+function); the built-in ones are defined in :mod:`drlr.selection.rules`.
 """
 
+from drlr.selection.registry import (
+    DEMO_MEAN,
+    DEMO_SIDES,
+    NEAREST_DEMOS,
+    NONE,
+    SIDES,
+    STATE,
+    Rule,
+    get_rule,
+    register_rule,
+    rule_names,
+)
 from drlr.selection.rules import (
-    DEMO_RULES,
     METRICS,
-    RULES,
     check_rule,
     critic_values,
     ensemble_q,
@@ -30,11 +41,19 @@ from drlr.selection.selector import (
 
 __all__ = [
     "ActionSelector",
-    "DEMO_RULES",
+    "DEMO_MEAN",
+    "DEMO_SIDES",
     "EVAL_MODES",
     "InferenceMode",
     "METRICS",
-    "RULES",
+    "NEAREST_DEMOS",
+    "NONE",
+    "Rule",
+    "SIDES",
+    "STATE",
+    "get_rule",
+    "register_rule",
+    "rule_names",
     "check_rule",
     "critic_values",
     "ensemble_q",

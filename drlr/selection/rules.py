@@ -18,8 +18,9 @@ heads, or over a random pair of an ensemble: :func:`min_over_heads`):
   acting deterministically.
 - ``none``: always the RL policy (plain SAC / TD3).
 
-:func:`select_reference` holds the rules as pure tensor functions;
-:class:`~drlr.selection.selector.ActionSelector` applies them while acting and the losses
+Each rule is a pure tensor function registered in :mod:`drlr.selection.registry` (with the
+reference side it compares against); :func:`select_reference` dispatches to it,
+:class:`~drlr.selection.selector.ActionSelector` applies it while acting and the losses
 (:mod:`drlr.losses`) in the bootstrap.
 """
 
@@ -29,20 +30,23 @@ import torch
 from tensordict import TensorDict, TensorDictBase
 from torch import nn
 
-from drlr import DrlrError
 from drlr.modules.critic_ensemble import stacked_critic
+from drlr.selection.registry import (
+    DEMO_MEAN,
+    NEAREST_DEMOS,
+    NONE,
+    STATE,
+    Rule,
+    get_rule,
+    register_rule,
+)
 
-RULES = ("drlr", "drlr_per_sample", "drlr_nearest", "ibrl", "ibrl_soft", "none")
-# Rules whose reference values come from demo states, not from the states at hand.
-DEMO_RULES = ("drlr", "drlr_per_sample", "drlr_nearest")
 METRICS = ("euclidean", "mahalanobis")
 
 
 def check_rule(rule: str) -> str:
-    """Return ``rule`` or raise a one-line :class:`DrlrError`."""
-    if rule not in RULES:
-        raise DrlrError(f"unknown selection rule {rule!r}: choose one of {list(RULES)}")
-    return rule
+    """Return ``rule`` if it is registered, else raise a one-line :class:`DrlrError`."""
+    return get_rule(rule).name
 
 
 def online_weight(
@@ -110,11 +114,12 @@ def select_reference(
     """Which states take the reference action, and the reference value each was compared with.
 
     Args:
-        rule: one of :data:`RULES`.
+        rule: a registered rule (:func:`drlr.selection.registry.rule_names`).
         q_rl: Q'(s_i, pi(s_i)) for the states at hand, ``[B]``.
-        q_ref: the reference side: ``drlr`` / ``drlr_per_sample``: Q'(s'_j, mu(s'_j)) on demo states
-            ``[M]``; ``drlr_nearest``: on each state's k nearest demo states ``[B, k]``; ``ibrl`` /
-            ``ibrl_soft``: Q'(s_i, mu(s_i)) ``[B]``; ``none``: ignored.
+        q_ref: the rule's reference side: ``demo_mean`` (``drlr``, ``drlr_per_sample``):
+            Q'(s'_j, mu(s'_j)) on demo states ``[M]``; ``nearest_demos`` (``drlr_nearest``): on each
+            state's k nearest demo states ``[B, k]``; ``state`` (``ibrl``, ``ibrl_soft``):
+            Q'(s_i, mu(s_i)) ``[B]``; ``none``: ignored.
         rl_weight: ``[B]`` weights of the states at hand in the ``drlr`` batch mean (0 excludes a
             row, e.g. demo rows of a mixed batch); None = all rows.
         ref_weight: ``[M]`` weights of the demo states in the demo mean; None = all.
@@ -124,20 +129,55 @@ def select_reference(
     Returns:
         ``(use_ref [B] bool, q_ref_cmp [B])``: the choice and the reference value it compared.
     """
-    check_rule(rule)
-    if rule == "none":
-        return torch.zeros_like(q_rl, dtype=torch.bool), torch.full_like(q_rl, float("nan"))
-    if rule in ("drlr", "drlr_per_sample"):
-        ref = masked_mean(q_ref.reshape(-1), ref_weight).expand_as(q_rl)
-        rl = masked_mean(q_rl, rl_weight).expand_as(q_rl) if rule == "drlr" else q_rl
-        return ref > rl, ref
-    if rule == "drlr_nearest":
-        ref = q_ref.mean(-1)
-        return ref > q_rl, ref
-    if rule == "ibrl" or greedy:
+    choose = get_rule(rule).choose
+    return choose(q_rl, q_ref, rl_weight=rl_weight, ref_weight=ref_weight, beta=beta, greedy=greedy)
+
+
+def _never(q_rl, q_ref, **_):
+    """``none``: always the RL policy."""
+    return torch.zeros_like(q_rl, dtype=torch.bool), torch.full_like(q_rl, float("nan"))
+
+
+def _batch_mean(q_rl, q_ref, *, rl_weight=None, ref_weight=None, **_):
+    """``drlr`` (eq. action_seclect): mean demo value against the batch's mean Q'(s_i, pi(s_i))."""
+    ref = masked_mean(q_ref.reshape(-1), ref_weight).expand_as(q_rl)
+    return ref > masked_mean(q_rl, rl_weight).expand_as(q_rl), ref
+
+
+def _per_sample_demo_mean(q_rl, q_ref, *, ref_weight=None, **_):
+    """``drlr_per_sample``: the mean demo value against each state's own Q'(s_i, pi(s_i))."""
+    ref = masked_mean(q_ref.reshape(-1), ref_weight).expand_as(q_rl)
+    return ref > q_rl, ref
+
+
+def _nearest_mean(q_rl, q_ref, **_):
+    """``drlr_nearest``: the mean value of each state's nearest demo states, ``[B, k] -> [B]``."""
+    ref = q_ref.mean(-1)
+    return ref > q_rl, ref
+
+
+def _argmax(q_rl, q_ref, **_):
+    """``ibrl``: per state, mu's action where Q'(s_i, mu(s_i)) > Q'(s_i, pi(s_i))."""
+    return q_ref > q_rl, q_ref
+
+
+def _boltzmann(q_rl, q_ref, *, beta=10.0, greedy=False, **_):
+    """``ibrl_soft``: P(mu) = softmax over {pi, mu} of beta * Q'; the argmax when ``greedy``."""
+    if greedy:
         return q_ref > q_rl, q_ref
-    p_ref = torch.sigmoid(beta * (q_ref - q_rl))  # softmax over {pi, mu} of beta * Q'
+    p_ref = torch.sigmoid(beta * (q_ref - q_rl))
     return torch.bernoulli(p_ref).bool(), q_ref
+
+
+for _rule in (
+    Rule("drlr", DEMO_MEAN, _batch_mean, ("compare_batch_size",), exportable=True),
+    Rule("drlr_per_sample", DEMO_MEAN, _per_sample_demo_mean, ("compare_batch_size",), True),
+    Rule("drlr_nearest", NEAREST_DEMOS, _nearest_mean, ("k", "metric", "ridge")),
+    Rule("ibrl", STATE, _argmax, exportable=True),
+    Rule("ibrl_soft", STATE, _boltzmann, ("beta",), exportable=True),
+    Rule("none", NONE, _never),
+):
+    register_rule(_rule)
 
 
 def whiten(states: torch.Tensor, whitener: torch.Tensor | None) -> torch.Tensor:

@@ -13,9 +13,8 @@ from torchrl.modules import Actor
 
 from drlr import DrlrError
 from drlr.modules.tanh_gaussian import TanhGaussianHead
+from drlr.selection.registry import DEMO_MEAN, DEMO_SIDES, NEAREST_DEMOS, NONE, STATE, get_rule
 from drlr.selection.rules import (
-    DEMO_RULES,
-    check_rule,
     ensemble_q,
     min_over_heads,
     nearest_demo_states,
@@ -128,16 +127,16 @@ class ActionSelector(TensorDictModuleBase):
         observation_key: str = "observation",
     ) -> None:
         super().__init__()
-        check_rule(rule)
+        side = get_rule(rule).side
         if mode not in EVAL_MODES:
             raise DrlrError(f"unknown selector mode {mode!r}: choose one of {list(EVAL_MODES)}")
-        if rule in DEMO_RULES and demo_states is None:
+        if side in DEMO_SIDES and demo_states is None:
             raise DrlrError(
                 f"selection rule {rule!r} needs demo states: pass the demo observations"
             )
         self.rl_policy, self.reference, self.critic = rl_policy, reference, critic
         self.critic_params = critic_params
-        self.rule, self.mode = rule, mode
+        self.rule, self.side, self.mode = rule, side, mode
         self.compare_batch_size, self.k, self.beta, self.num_min = (
             compare_batch_size,
             k,
@@ -199,19 +198,19 @@ class ActionSelector(TensorDictModuleBase):
         does, so it is computed once per update round here instead of at every env step; it is a
         buffer, so the collector ships it to the workers with the weights. Other rules: no-op.
         """
-        if self.rule in ("drlr", "drlr_per_sample") and self.mode == "hybrid":
+        if self.side == DEMO_MEAN and self.mode == "hybrid":
             heads = random_heads(self.critic_params.batch_size[0], self.num_min)
             self.demo_value.copy_(self._demo_batch_value(heads).mean())
 
     def _reference_values(self, obs, a_ref, heads) -> torch.Tensor | None:
-        if self.rule in ("drlr", "drlr_per_sample"):
+        if self.side == DEMO_MEAN:
             if not bool(torch.isnan(self.demo_value)):
                 return self.demo_value.reshape(1)
             return self._demo_batch_value(heads)
-        if self.rule == "drlr_nearest":
+        if self.side == NEAREST_DEMOS:
             near = nearest_demo_states(obs, self.demo_states, self.k, self.whitener)
             return self._q(near, self._mu(near), heads)
-        if self.rule in ("ibrl", "ibrl_soft"):
+        if self.side == STATE:
             return self._q(obs, a_ref, heads)
         return None
 
@@ -219,7 +218,7 @@ class ActionSelector(TensorDictModuleBase):
         """``(use_ref, q_ref, action)`` of the rule. The ``drlr`` rules compare without mu's action
         at ``obs``, so on a CPU it is computed only when some state takes it."""
         greedy = exploration_type() not in (ExplorationType.RANDOM, None)
-        a_ref = None if self.rule in DEMO_RULES else self._mu(obs)
+        a_ref = None if self.side in DEMO_SIDES else self._mu(obs)
         q_ref_side = self._reference_values(obs, a_ref, heads)
         use_ref, q_ref = select_reference(
             self.rule, q_rl, q_ref_side, beta=self.beta, greedy=greedy
@@ -238,7 +237,7 @@ class ActionSelector(TensorDictModuleBase):
         n_params = self.critic_params.batch_size[0]
         heads = random_heads(n_params, self.num_min, obs.device)
         q_rl = self._q(obs, a_rl, heads)
-        if self.mode == "rl" or self.rule == "none":
+        if self.mode == "rl" or self.side == NONE:
             use_ref, q_ref, action = (
                 torch.zeros_like(q_rl, dtype=torch.bool),
                 torch.full_like(q_rl, float("nan")),
