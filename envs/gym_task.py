@@ -8,7 +8,7 @@ The config keys (:data:`GYM_KEYS`, all documented in ``configs/env/gym.yaml``):
 - ``kwargs``: keyword arguments of ``gymnasium.make``;
 - ``max_episode_steps``: the time limit (passed to ``gymnasium.make``; null: the registered one);
 - ``obs_keys``: the entries of a Dict observation that are flattened, in order (null: all; see
-  :mod:`drlr.envs.gym_obs`);
+  :mod:`drlr.data.obs_layout`);
 - ``success_key``: the ``info`` entry read into ``success`` (null: ``is_success`` or ``success``
   when the task has one; :mod:`drlr.envs.gym_success`);
 - ``name`` (a label for run directories and datasets; the id by default), ``num_envs``,

@@ -266,7 +266,7 @@ def test_dict_observation_is_flattened_inside_the_file(tmp_path, capsys):
     pytest.importorskip("onnxruntime", reason="pip install 'drlr[export]'")
     import gym_test_tasks
 
-    from drlr.envs.gym_obs import flatten_arrays
+    from drlr.data.obs_layout import flatten_arrays
 
     run = tmp_path / "point"
     task = ["env=gym", "env.imports=[gym_test_tasks]", f"env.id={gym_test_tasks.ID}"]

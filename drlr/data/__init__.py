@@ -10,7 +10,7 @@
   episode boundaries, actions inside the env's action box), with an error naming the file, the
   field, the first bad row and what is expected. Actions outside the box are refused unless the
   caller asks to clip them (``demos.clip_actions=true``). Dict observations (a Minari Dict space, ``observations/<entry>``
-  fields of an ``.npz``) are flattened by the env's layout (:mod:`drlr.envs.gym_obs`); a flat
+  fields of an ``.npz``) are flattened by the env's layout (:mod:`drlr.data.obs_layout`); a flat
   dataset that names its layout (``obs_keys``) is checked against the env's.
 - **Online replay** (:func:`make_online_replay`) is TorchRL's prioritized buffer (the priority is
   the loss's ``td_error``), or its uniform buffer when ``alpha=0``, in RAM or memory-mapped.

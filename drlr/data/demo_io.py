@@ -7,7 +7,7 @@ Demo datasets are Minari datasets on local disk (``<dir>/data/main_data.hdf5`` +
   episode boundaries, actions inside the env's action box), with an error naming the file, the
   field, the first bad row and what is expected. Actions outside the box are refused unless the
   caller asks to clip them (``demos.clip_actions=true``). Dict observations (a Minari Dict space, ``observations/<entry>``
-  fields of an ``.npz``) are flattened by the env's layout (:mod:`drlr.envs.gym_obs`); a flat
+  fields of an ``.npz``) are flattened by the env's layout (:mod:`drlr.data.obs_layout`); a flat
   dataset that names its layout (``obs_keys``) is checked against the env's.
 """
 
@@ -24,8 +24,8 @@ import torch
 from tensordict import TensorDict, TensorDictBase
 
 from drlr import DrlrError
+from drlr.data.obs_layout import Layout, describe, flatten_arrays, layout_names
 from drlr.data.transitions import transitions
-from drlr.envs.gym_obs import Layout, describe, flatten_arrays, layout_names
 from drlr.files.safe_io import check_minari_metadata
 
 # ----------------------------------------------------------------------------------- validation

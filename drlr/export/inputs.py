@@ -3,7 +3,7 @@
 A task with a flat Box observation gives one input, ``observation`` ``[batch, obs_dim]`` in the
 env's own dtype (float64 for most MuJoCo tasks; the file casts it to float32 as drlr's
 ``DoubleToFloat`` does). A gymnasium task with a Dict observation (``env=gym``) gives one input
-per flattened entry, named as in its layout (:mod:`drlr.envs.gym_obs`, e.g. ``achieved_goal``,
+per flattened entry, named as in its layout (:mod:`drlr.data.obs_layout`, e.g. ``achieved_goal``,
 ``desired_goal``, ``observation``, nested ones ``outer/inner``), each ``[batch, *entry shape]``
 in the entry's dtype: the file ravels each, casts it to float32 and concatenates them in the
 layout's order, as the env does (:class:`FlattenInputs`).
