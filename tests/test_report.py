@@ -215,6 +215,43 @@ def test_curves_say_when_no_run_has_a_hybrid(tmp_path, monkeypatch):
     plt.close(figures[0])
 
 
+def test_short_names_number_the_methods_that_share_an_algo():
+    from drlr.report.figures import short_names
+
+    methods = ["ibrl", "drlr bc_weight=0 demos_in_critic=False", "drlr"]
+    assert short_names(methods) == {
+        "drlr": "drlr 1",
+        "drlr bc_weight=0 demos_in_critic=False": "drlr 2",
+        "ibrl": "ibrl",
+    }
+
+
+def test_curves_keep_the_legend_off_the_panels_and_mark_the_reference_once(tmp_path, monkeypatch):
+    from drlr.report import figures as report_figures
+
+    for seed in (10, 11):
+        for algo in ("drlr", "ibrl"):
+            run = make_run(tmp_path / "runs", f"{algo}-{seed}", algo, seed, 1.0, [0.0] * 4)
+            for metric, value in (("return", 40.0 + seed), ("success", 1.0)):
+                path = run / "metrics" / "scalars" / "ref" / f"{metric}.csv"
+                path.parent.mkdir(parents=True, exist_ok=True)
+                path.write_text(f"0,{value}\n")
+    runs, _ = load_runs([tmp_path / "runs"])
+    figures = []
+    monkeypatch.setattr(report_figures, "_finish", lambda fig, path: figures.append(fig) or path)
+    report_figures.learning_curves("bucket_loading", runs, tmp_path / "curves.png")
+    fig = figures[0]
+    assert all(ax.get_legend() is None for ax in fig.axes)  # no legend over the curves
+    assert max(ax.get_position().x1 for ax in fig.axes) <= report_figures.LEGEND_LEFT
+    (legend,) = fig.legends
+    labels = [t.get_text() for t in legend.get_texts()]
+    assert labels == ["drlr (n=2)", "ibrl (n=2)", "reference alone (mean of 4 runs)"]
+    for ax in fig.axes[1::2]:  # the hybrid panels: one marker, the mean over every run
+        (marker,) = [line for line in ax.lines if line.get_marker() == "x"]
+        assert marker.get_ydata()[0] == pytest.approx(50.5 if ax is fig.axes[1] else 1.0)
+    plt.close(fig)
+
+
 def test_a_cell_counts_once_across_an_export_and_the_sweep_that_ran_it_later(
     study: Path, tmp_path: Path, capsys
 ):

@@ -25,7 +25,7 @@ import numpy as np
 
 from drlr import DrlrError
 from drlr.files.paths import safe_name
-from drlr.report.figures import diagnostics, learning_curves, sample_efficiency
+from drlr.report.figures import diagnostics, learning_curves, sample_efficiency, short_names
 from drlr.report.runs import Pending, Run, export_run, load_runs, write_pending
 from drlr.report.stats import Estimate, estimate, first_reaching, probability_of_improvement
 
@@ -246,12 +246,17 @@ def write_report(
         )
     out.mkdir(parents=True, exist_ok=True)
     groups = _groups(complete)
+    short = short_names([r.method for r in complete])
     figures = [
-        learning_curves(t, rs, out / f"curves-{safe_name(t)}.png") for t, rs in _by_task(complete)
+        learning_curves(t, rs, out / f"curves-{safe_name(t)}.png", short)
+        for t, rs in _by_task(complete)
     ]
-    figures.append(sample_efficiency(complete, out / "sample_efficiency.png", threshold))
+    figures.append(
+        sample_efficiency(complete, out / "sample_efficiency.png", threshold, short=short)
+    )
     figures += [
-        diagnostics(t, rs, out / f"diagnostics-{safe_name(t)}.png") for t, rs in _by_task(complete)
+        diagnostics(t, rs, out / f"diagnostics-{safe_name(t)}.png", short)
+        for t, rs in _by_task(complete)
     ]
     _write_summary(complete, out / "summary.csv", threshold)
     if export:
@@ -298,6 +303,12 @@ def write_report(
         *improvement_table(groups),
         "",
         "## Figures",
+        "",
+        "The legends name each method by a short name:",
+        "",
+        "| short name | method (overrides) |",
+        "|---|---|",
+        *[f"| {name} | `{method}` |" for method, name in sorted(short.items(), key=lambda x: x[1])],
         "",
         *[f"![{f.stem}]({f.name})" for f in figures],
         "",

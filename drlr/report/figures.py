@@ -1,7 +1,11 @@
 """The report's figures (Matplotlib, Agg): PNG files of a fixed size, readable without drlr.
 
 - ``curves-<task>.png``: eval return and success over frames, RL policy alone and hybrid,
-  methods overlaid, mean over seeds with a 95 % bootstrap band;
+  methods overlaid, mean over seeds with a 95 % bootstrap band, and one marker for the reference
+  alone (the mean of every run's evaluation before RL starts);
+
+Methods are named in the legends by :func:`short_names` (``report.md`` maps each to its full
+override string); the one legend of a figure sits right of the panels.
 - ``sample_efficiency.png``: frames until the RL policy's eval success first reaches the
   threshold, one dot per seed (hollow at the budget where never reached: censored);
 - ``diagnostics-<task>.png``: the paper's diagnostics: reference-selection fraction (acting and
@@ -20,6 +24,7 @@ from drlr.report.runs import Run
 from drlr.report.stats import bootstrap_band, first_reaching
 
 FIGSIZE, DPI = (12.0, 8.0), 100  # 1200 x 800 pixels
+LEGEND_LEFT = 0.8  # the panels fill the figure up to here; the one legend sits right of them
 CURVES = [
     ("eval/rl/return", "RL policy alone: eval return"),
     ("eval/hybrid/return", "hybrid (selector): eval return"),
@@ -67,6 +72,54 @@ def _by_method(runs: Sequence[Run]) -> dict[str, list[Run]]:
     return out
 
 
+def short_names(methods: Sequence[str]) -> dict[str, str]:
+    """A short legend name per method: its algo (the first word of the override string) where
+    that is unique among ``methods``, else the algo numbered in sorted order (``drlr 1``,
+    ``drlr 2``). ``report.md`` maps them back to the full override strings."""
+    ordered = sorted(set(methods))
+    algos = [m.split()[0] if m.split() else m for m in ordered]
+    out, seen = {}, {}
+    for method, algo in zip(ordered, algos, strict=True):
+        if algos.count(algo) == 1:
+            out[method] = algo
+        else:
+            seen[algo] = seen.get(algo, 0) + 1
+            out[method] = f"{algo} {seen[algo]}"
+    return out
+
+
+def _legend(fig, axes) -> None:
+    """One legend for the figure, right of the panels (not over the curves): each label once."""
+    from matplotlib.lines import Line2D
+
+    handles: dict[str, object] = {}
+    for ax in axes:
+        for handle, label in zip(*ax.get_legend_handles_labels(), strict=True):
+            if label in handles:
+                continue
+            marker = handle.get_marker()
+            drawn = marker not in (None, "", "None", " ")
+            # a solid line per method whatever panel drew it first (the titles say what dashed is)
+            handles[label] = Line2D(
+                [],
+                [],
+                color=handle.get_color(),
+                marker=marker if drawn else None,
+                markersize=handle.get_markersize(),
+                linestyle="None" if drawn else "-",
+            )
+    fig.subplots_adjust(right=LEGEND_LEFT - 0.02)
+    if handles:
+        fig.legend(
+            list(handles.values()),
+            list(handles),
+            loc="center left",
+            bbox_to_anchor=(LEGEND_LEFT, 0.5),
+            fontsize=8,
+            frameon=False,
+        )
+
+
 def _colours(methods: Sequence[str]) -> dict[str, str]:
     cycle = ["#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#17becf", "#7f7f7f"]
     return {m: cycle[i % len(cycle)] for i, m in enumerate(sorted(methods))}
@@ -95,24 +148,27 @@ def _panels(runs: Sequence[Run]):
     return fig, axes, groups, _colours(groups)
 
 
-def learning_curves(task: str, runs: Sequence[Run], path: Path) -> Path:
+def learning_curves(
+    task: str, runs: Sequence[Run], path: Path, short: dict[str, str] | None = None
+) -> Path:
+    """``short``: legend names by method (default :func:`short_names` of these runs)."""
     fig, axes, groups, colours = _panels(runs)
+    short = short or short_names(list(groups))
     for ax, (name, title) in zip(axes.flat, CURVES, strict=True):
         for method, group in sorted(groups.items()):
-            _band(ax, group, name, colours[method], method)
-            if "hybrid" in name:  # the reference alone, evaluated before RL starts (frame 0)
-                ref = [
-                    v for r in group if (v := r.last(f"ref/{name.rsplit('/', 1)[1]}")) is not None
-                ]
-                if ref:
-                    ax.plot(
-                        0,
-                        np.mean(ref),
-                        "x",
-                        color=colours[method],
-                        markersize=9,
-                        label=f"{method}: reference alone",
-                    )
+            _band(ax, group, name, colours[method], short[method])
+        if "hybrid" in name:  # the reference alone, evaluated before RL starts (frame 0)
+            metric = name.rsplit("/", 1)[1]
+            ref = [v for r in runs if (v := r.last(f"ref/{metric}")) is not None]
+            if ref:
+                ax.plot(
+                    0,
+                    np.mean(ref),
+                    "x",
+                    color="black",
+                    markersize=10,
+                    label=f"reference alone (mean of {len(ref)} runs)",
+                )
         ax.set_title(title, fontsize=10)
         ax.set_xlabel("env frames")
         ax.grid(alpha=0.3)
@@ -128,18 +184,21 @@ def learning_curves(task: str, runs: Sequence[Run], path: Path) -> Path:
                 va="center",
                 color="0.4",
             )
-    axes.flat[0].legend(fontsize=8)
-    if axes.flat[1].lines:
-        axes.flat[1].legend(fontsize=8)
     fig.suptitle(f"{task}: mean over seeds, 95 % bootstrap band")
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0, LEGEND_LEFT, 1))
+    _legend(fig, axes.flat)
     return _finish(fig, path)
 
 
 def sample_efficiency(
-    runs: Sequence[Run], path: Path, threshold: float, metric: str = "eval/rl/success"
+    runs: Sequence[Run],
+    path: Path,
+    threshold: float,
+    metric: str = "eval/rl/success",
+    short: dict[str, str] | None = None,
 ) -> Path:
     plt = _plt()
+    short = short or short_names([r.method for r in runs])
     tasks = sorted({r.task for r in runs})
     fig, axes = plt.subplots(1, max(1, len(tasks)), figsize=FIGSIZE, dpi=DPI, squeeze=False)
     for ax, task in zip(axes[0], tasks, strict=False):
@@ -152,7 +211,7 @@ def sample_efficiency(
                     ax.plot(run.frames_done() or run.total_frames, y, "o", mfc="none", color="grey")
                 else:
                     ax.plot(hit, y, "o", color="black")
-        ax.set_yticks(range(len(groups)), sorted(groups))
+        ax.set_yticks(range(len(groups)), [short[m] for m in sorted(groups)])
         ax.set_ylim(-0.7, len(groups) - 0.3)
         ax.set_xlim(left=0)
         ax.set_xlabel(f"env frames until {metric} >= {threshold}")
@@ -165,18 +224,19 @@ def sample_efficiency(
     return _finish(fig, path)
 
 
-def diagnostics(task: str, runs: Sequence[Run], path: Path) -> Path:
+def diagnostics(
+    task: str, runs: Sequence[Run], path: Path, short: dict[str, str] | None = None
+) -> Path:
     fig, axes, groups, colours = _panels(runs)
+    short = short or short_names(list(groups))
     for ax, (names, title) in zip(axes.flat, DIAGNOSTICS, strict=True):
         for method, group in sorted(groups.items()):
             for name, style in zip(names, ("-", "--"), strict=False):
-                label = method if style == "-" else f"{method} ({name})"
-                _band(ax, group, name, colours[method], label, style)
+                _band(ax, group, name, colours[method], short[method], style)
         ax.set_title(title, fontsize=10)
         ax.set_xlabel("env frames")
         ax.grid(alpha=0.3)
-        if ax.lines:
-            ax.legend(fontsize=7)
     fig.suptitle(f"{task}: diagnostics, mean over seeds, 95 % bootstrap band")
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0, LEGEND_LEFT, 1))
+    _legend(fig, axes.flat)
     return _finish(fig, path)
