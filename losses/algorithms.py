@@ -58,14 +58,9 @@ from drlr.selection import (
 )
 
 
-def _selection(algo_cfg: Mapping[str, Any], ctx: BuildContext) -> dict[str, Any]:
-    """Selection keyword arguments shared by the loss and the selector; validates the context."""
-    rule = algo_cfg.get("rule", "none")
-    side = get_rule(rule).side
-    metric = algo_cfg.get("metric", "euclidean")
-    if metric not in METRICS:
-        raise DrlrError(f"unknown metric {metric!r}: choose one of {list(METRICS)}")
-    if side != NONE and ctx.reference is None:
+def _check_rule_context(algo_cfg: Mapping[str, Any], ctx: BuildContext, rule: str) -> None:
+    """A rule's reference policy and demo states are there, or one line says which is missing."""
+    if get_rule(rule).side != NONE and ctx.reference is None:
         raise DrlrError(
             f"algo {algo_cfg['name']!r} needs a reference policy: pass ref=... or ref_ckpt=..."
         )
@@ -73,8 +68,26 @@ def _selection(algo_cfg: Mapping[str, Any], ctx: BuildContext) -> dict[str, Any]
         raise DrlrError(
             f"algo {algo_cfg['name']!r} (rule {rule!r}) needs demonstrations: pass demos=..."
         )
+
+
+def bootstrap_rule(algo_cfg: Mapping[str, Any]) -> str:
+    """The rule of the critic's bootstrap target: ``algo.bootstrap_rule``, else ``algo.rule``
+    (the paper and the authors' code use one rule for acting and for the target)."""
+    return algo_cfg.get("bootstrap_rule") or algo_cfg.get("rule", "none")
+
+
+def _selection(algo_cfg: Mapping[str, Any], ctx: BuildContext) -> dict[str, Any]:
+    """Selection keyword arguments of the acting selector (``rule`` = ``algo.rule``); the loss
+    takes them with its own rule (:func:`_loss_selection`). Validates the context."""
+    rule = algo_cfg.get("rule", "none")
+    metric = algo_cfg.get("metric", "euclidean")
+    if metric not in METRICS:
+        raise DrlrError(f"unknown metric {metric!r}: choose one of {list(METRICS)}")
+    for name in dict.fromkeys((rule, bootstrap_rule(algo_cfg))):
+        _check_rule_context(algo_cfg, ctx, name)
     whitener = None
-    if side == NEAREST_DEMOS and metric == "mahalanobis":
+    uses_nearest = NEAREST_DEMOS in (get_rule(rule).side, get_rule(bootstrap_rule(algo_cfg)).side)
+    if uses_nearest and metric == "mahalanobis":
         whitener = DemoGaussian(ctx.demo_states, algo_cfg.get("ridge", 1e-3)).whitener
     return {
         "rule": rule,
@@ -83,6 +96,17 @@ def _selection(algo_cfg: Mapping[str, Any], ctx: BuildContext) -> dict[str, Any]
         "num_min": algo_cfg.get("num_min", 2),
         "whitener": whitener,
     }
+
+
+def _loss_selection(algo_cfg: Mapping[str, Any], sel: dict[str, Any]) -> dict[str, Any]:
+    """The selection keyword arguments of the loss: the acting ones with the bootstrap's rule."""
+    return {**sel, "rule": bootstrap_rule(algo_cfg)}
+
+
+def _loss_reference(algo_cfg: Mapping[str, Any], ctx: BuildContext):
+    """The reference policy the loss holds: where its bootstrap rule or the acting rule uses one."""
+    rules = (algo_cfg.get("rule", "none"), bootstrap_rule(algo_cfg))
+    return ctx.reference if any(get_rule(r).side != NONE for r in rules) else None
 
 
 def _demo_gaussian(algo_cfg: Mapping[str, Any], ctx: BuildContext) -> DemoGaussian | None:
@@ -160,7 +184,7 @@ def _sac_family(
     loss = DRLRLoss(
         actor,
         _critics(algo_cfg, obs_dim, act_dim, 2),
-        ctx.reference if get_rule(sel["rule"]).side != NONE else None,
+        _loss_reference(algo_cfg, ctx),
         demo_states=ctx.demo_states,
         compare_batch_size=0 if use_batch_demos else algo_cfg.get("compare_batch_size", 128),
         demos_in_loss=algo_cfg.get("demos_in_loss", False),
@@ -170,7 +194,7 @@ def _sac_family(
         fixed_alpha=fixed,
         target_entropy=_target_entropy(algo_cfg, act_dim),
         action_spec=action_spec,
-        **sel,
+        **_loss_selection(algo_cfg, sel),
         **_beyond_paper(algo_cfg),
     )
     loss.make_value_estimator(ValueEstimators.TD0, gamma=algo_cfg["gamma"])
@@ -202,7 +226,7 @@ def _td3_family(
     loss = IBRLLoss(
         actor,
         _critics(algo_cfg, obs_dim, act_dim, 5),
-        ctx.reference if get_rule(sel["rule"]).side != NONE else None,
+        _loss_reference(algo_cfg, ctx),
         demo_states=ctx.demo_states,
         compare_batch_size=0 if use_batch_demos else algo_cfg.get("compare_batch_size", 128),
         demos_in_loss=algo_cfg.get("demos_in_loss", True),
@@ -211,7 +235,7 @@ def _td3_family(
         policy_noise=algo_cfg["policy_noise"],
         noise_clip=algo_cfg["noise_clip"],
         loss_function=algo_cfg.get("loss_function", "l2"),
-        **sel,
+        **_loss_selection(algo_cfg, sel),
         **_beyond_paper(algo_cfg),
     )
     loss.make_value_estimator(ValueEstimators.TD0, gamma=algo_cfg["gamma"])

@@ -22,6 +22,7 @@ demos_in_loss: true        # demo rows train the critic and actor (RLPD)
 grad_clip: null            # gradient-norm clip per optimiser (RLPD: none)
 uses_reference: false      # no reference policy (RLPD learns from the demo rows directly)
 rule: none                 # no selection: the RL policy acts and bootstraps
+bootstrap_rule: null       # the critic target's rule, if not the acting one (e.g. none: SAC's target while the selector acts); null = rule
 # beyond the paper (docs/beyond-the-paper.md); off = the published method
 bc_weight: 0.0             # Q-filtered behaviour cloning (Nair et al. 2018) weight in the actor loss; 0 = off (no reference: demo rows only)
 bc_anneal: none            # none | selection: scale bc_weight by the step's bootstrap_ref_selected

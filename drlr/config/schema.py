@@ -247,6 +247,7 @@ class AlgoConfig(_Group):
     noise_clip: Float(0) = None
     uses_reference: Bool() = None
     rule: RegisteredRule = None
+    bootstrap_rule: RegisteredRule = None
     beta: Float(0) = None
     k: Size = None
     metric: Choice("euclidean", "mahalanobis") = None
@@ -345,9 +346,10 @@ def _rule_demos_in_critic(cfg: Mapping[str, Any]) -> str | None:
 
 
 def _rule_selection_needs_reference(cfg: Mapping[str, Any]) -> str | None:
-    rule = _get(cfg, "algo.rule", "none")
-    if rule != "none" and _get(cfg, "algo.uses_reference") is False:
-        return f"algo.rule={rule} selects between pi and a reference policy: set algo.uses_reference=true or algo.rule=none"
+    for key in ("rule", "bootstrap_rule"):
+        rule = _get(cfg, f"algo.{key}") or "none"
+        if rule != "none" and _get(cfg, "algo.uses_reference") is False:
+            return f"algo.{key}={rule} selects between pi and a reference policy: set algo.uses_reference=true or algo.{key}=none"
     return None
 
 
