@@ -1,0 +1,312 @@
+- task: open_drawer (sparse)
+  method: drlr_td3
+  seed: 10
+  frames_left: 30000
+  source: /work/grid/paper-grid-plan/open_drawer_sparse-drlr_td3-10
+  cost:
+  - 5
+  - 5
+- task: open_drawer (sparse)
+  method: drlr_td3
+  seed: 11
+  frames_left: 30000
+  source: /work/grid/paper-grid-plan/open_drawer_sparse-drlr_td3-11
+  cost:
+  - 5
+  - 5
+- task: open_drawer (sparse)
+  method: drlr_td3
+  seed: 12
+  frames_left: 30000
+  source: /work/grid/paper-grid-plan/open_drawer_sparse-drlr_td3-12
+  cost:
+  - 5
+  - 5
+- task: open_drawer (sparse)
+  method: ibrl
+  seed: 10
+  frames_left: 30000
+  source: /work/grid/paper-grid-plan/open_drawer_sparse-ibrl-10
+  cost:
+  - 5
+  - 5
+- task: open_drawer (sparse)
+  method: ibrl
+  seed: 11
+  frames_left: 30000
+  source: /work/grid/paper-grid-plan/open_drawer_sparse-ibrl-11
+  cost:
+  - 5
+  - 5
+- task: open_drawer (sparse)
+  method: ibrl
+  seed: 12
+  frames_left: 30000
+  source: /work/grid/paper-grid-plan/open_drawer_sparse-ibrl-12
+  cost:
+  - 5
+  - 5
+- task: open_drawer (sparse)
+  method: ibrl_sac
+  seed: 10
+  frames_left: 30000
+  source: /work/grid/paper-grid-plan/open_drawer_sparse-ibrl_sac-10
+  cost:
+  - 1
+  - 2
+- task: open_drawer (sparse)
+  method: ibrl_sac
+  seed: 11
+  frames_left: 30000
+  source: /work/grid/paper-grid-plan/open_drawer_sparse-ibrl_sac-11
+  cost:
+  - 1
+  - 2
+- task: open_drawer (sparse)
+  method: ibrl_sac
+  seed: 12
+  frames_left: 30000
+  source: /work/grid/paper-grid-plan/open_drawer_sparse-ibrl_sac-12
+  cost:
+  - 1
+  - 2
+- task: open_drawer (sparse)
+  method: sac
+  seed: 10
+  frames_left: 30000
+  source: /work/grid/paper-grid-plan/open_drawer_sparse-sac-10
+  cost:
+  - 1
+  - 2
+- task: open_drawer (sparse)
+  method: sac
+  seed: 11
+  frames_left: 30000
+  source: /work/grid/paper-grid-plan/open_drawer_sparse-sac-11
+  cost:
+  - 1
+  - 2
+- task: open_drawer (sparse)
+  method: sac
+  seed: 12
+  frames_left: 30000
+  source: /work/grid/paper-grid-plan/open_drawer_sparse-sac-12
+  cost:
+  - 1
+  - 2
+- task: open_drawer (dense)
+  method: drlr
+  seed: 10
+  frames_left: 30000
+  source: /work/grid/paper-grid-plan/open_drawer-drlr-10
+  cost:
+  - 1
+  - 2
+- task: open_drawer (dense)
+  method: drlr
+  seed: 11
+  frames_left: 30000
+  source: /work/grid/paper-grid-plan/open_drawer-drlr-11
+  cost:
+  - 1
+  - 2
+- task: open_drawer (dense)
+  method: drlr
+  seed: 12
+  frames_left: 30000
+  source: /work/grid/paper-grid-plan/open_drawer-drlr-12
+  cost:
+  - 1
+  - 2
+- task: open_drawer (dense)
+  method: drlr_td3
+  seed: 10
+  frames_left: 30000
+  source: /work/grid/paper-grid-plan/open_drawer-drlr_td3-10
+  cost:
+  - 5
+  - 5
+- task: open_drawer (dense)
+  method: drlr_td3
+  seed: 11
+  frames_left: 30000
+  source: /work/grid/paper-grid-plan/open_drawer-drlr_td3-11
+  cost:
+  - 5
+  - 5
+- task: open_drawer (dense)
+  method: drlr_td3
+  seed: 12
+  frames_left: 30000
+  source: /work/grid/paper-grid-plan/open_drawer-drlr_td3-12
+  cost:
+  - 5
+  - 5
+- task: open_drawer (dense)
+  method: ibrl
+  seed: 10
+  frames_left: 30000
+  source: /work/grid/paper-grid-plan/open_drawer-ibrl-10
+  cost:
+  - 5
+  - 5
+- task: open_drawer (dense)
+  method: ibrl
+  seed: 11
+  frames_left: 30000
+  source: /work/grid/paper-grid-plan/open_drawer-ibrl-11
+  cost:
+  - 5
+  - 5
+- task: open_drawer (dense)
+  method: ibrl
+  seed: 12
+  frames_left: 30000
+  source: /work/grid/paper-grid-plan/open_drawer-ibrl-12
+  cost:
+  - 5
+  - 5
+- task: open_drawer (dense)
+  method: ibrl_sac
+  seed: 10
+  frames_left: 30000
+  source: /work/grid/paper-grid-plan/open_drawer-ibrl_sac-10
+  cost:
+  - 1
+  - 2
+- task: open_drawer (dense)
+  method: ibrl_sac
+  seed: 11
+  frames_left: 30000
+  source: /work/grid/paper-grid-plan/open_drawer-ibrl_sac-11
+  cost:
+  - 1
+  - 2
+- task: open_drawer (dense)
+  method: ibrl_sac
+  seed: 12
+  frames_left: 30000
+  source: /work/grid/paper-grid-plan/open_drawer-ibrl_sac-12
+  cost:
+  - 1
+  - 2
+- task: open_drawer (dense)
+  method: sac
+  seed: 10
+  frames_left: 30000
+  source: /work/grid/paper-grid-plan/open_drawer-sac-10
+  cost:
+  - 1
+  - 2
+- task: open_drawer (dense)
+  method: sac
+  seed: 11
+  frames_left: 30000
+  source: /work/grid/paper-grid-plan/open_drawer-sac-11
+  cost:
+  - 1
+  - 2
+- task: open_drawer (dense)
+  method: sac
+  seed: 12
+  frames_left: 30000
+  source: /work/grid/paper-grid-plan/open_drawer-sac-12
+  cost:
+  - 1
+  - 2
+- task: bucket_loading (sparse)
+  method: drlr_td3
+  seed: 10
+  frames_left: 30000
+  source: /work/grid/paper-grid-plan/bucket_loading-drlr_td3-10
+  cost:
+  - 5
+  - 5
+- task: bucket_loading (sparse)
+  method: drlr_td3
+  seed: 11
+  frames_left: 30000
+  source: /work/grid/paper-grid-plan/bucket_loading-drlr_td3-11
+  cost:
+  - 5
+  - 5
+- task: bucket_loading (sparse)
+  method: drlr_td3
+  seed: 12
+  frames_left: 30000
+  source: /work/grid/paper-grid-plan/bucket_loading-drlr_td3-12
+  cost:
+  - 5
+  - 5
+- task: bucket_loading (sparse)
+  method: ibrl
+  seed: 10
+  frames_left: 30000
+  source: /work/grid/paper-grid-plan/bucket_loading-ibrl-10
+  cost:
+  - 5
+  - 5
+- task: bucket_loading (sparse)
+  method: ibrl
+  seed: 11
+  frames_left: 30000
+  source: /work/grid/paper-grid-plan/bucket_loading-ibrl-11
+  cost:
+  - 5
+  - 5
+- task: bucket_loading (sparse)
+  method: ibrl
+  seed: 12
+  frames_left: 30000
+  source: /work/grid/paper-grid-plan/bucket_loading-ibrl-12
+  cost:
+  - 5
+  - 5
+- task: bucket_loading (sparse)
+  method: ibrl_sac
+  seed: 10
+  frames_left: 30000
+  source: /work/grid/paper-grid-plan/bucket_loading-ibrl_sac-10
+  cost:
+  - 1
+  - 2
+- task: bucket_loading (sparse)
+  method: ibrl_sac
+  seed: 11
+  frames_left: 30000
+  source: /work/grid/paper-grid-plan/bucket_loading-ibrl_sac-11
+  cost:
+  - 1
+  - 2
+- task: bucket_loading (sparse)
+  method: ibrl_sac
+  seed: 12
+  frames_left: 30000
+  source: /work/grid/paper-grid-plan/bucket_loading-ibrl_sac-12
+  cost:
+  - 1
+  - 2
+- task: bucket_loading (sparse)
+  method: sac
+  seed: 10
+  frames_left: 30000
+  source: /work/grid/paper-grid-plan/bucket_loading-sac-10
+  cost:
+  - 1
+  - 2
+- task: bucket_loading (sparse)
+  method: sac
+  seed: 11
+  frames_left: 30000
+  source: /work/grid/paper-grid-plan/bucket_loading-sac-11
+  cost:
+  - 1
+  - 2
+- task: bucket_loading (sparse)
+  method: sac
+  seed: 12
+  frames_left: 30000
+  source: /work/grid/paper-grid-plan/bucket_loading-sac-12
+  cost:
+  - 1
+  - 2
