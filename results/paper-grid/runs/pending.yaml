@@ -48,25 +48,9 @@
   - 5
 - task: open_drawer (sparse)
   method: ibrl_sac
-  seed: 10
-  frames_left: 30000
-  source: /work/grid/paper-grid-plan/open_drawer_sparse-ibrl_sac-10
-  cost:
-  - 1
-  - 2
-- task: open_drawer (sparse)
-  method: ibrl_sac
-  seed: 11
-  frames_left: 30000
-  source: /work/grid/paper-grid-plan/open_drawer_sparse-ibrl_sac-11
-  cost:
-  - 1
-  - 2
-- task: open_drawer (sparse)
-  method: ibrl_sac
   seed: 12
-  frames_left: 30000
-  source: /work/grid/paper-grid-plan/open_drawer_sparse-ibrl_sac-12
+  frames_left: 15000
+  source: /work/grid/paper-grid-2/open_drawer_sparse-ibrl_sac-12
   cost:
   - 1
   - 2
