@@ -3,15 +3,8 @@
 :mod:`~drlr.data.sampler` (demo storage and the mixed sampler),
 :mod:`~drlr.data.uniform_rows` and :mod:`~drlr.data.reference_actions`.
 
-- **Demo datasets** are Minari datasets on local disk (``<dir>/data/main_data.hdf5`` +
-  ``metadata.json``; no download), written by :func:`write_minari` and read by :func:`read_minari`.
-  Flat ``.npz`` files import through :func:`read_npz`. Every dataset is checked against the env's
-  specs by :func:`validate_demos` (shapes, dtypes, finiteness, the row count of every field,
-  episode boundaries, actions inside the env's action box), with an error naming the file, the
-  field, the first bad row and what is expected. Actions outside the box are refused unless the
-  caller asks to clip them (``demos.clip_actions=true``). Dict observations (a Minari Dict space, ``observations/<entry>``
-  fields of an ``.npz``) are flattened by the env's layout (:mod:`drlr.data.obs_layout`); a flat
-  dataset that names its layout (``obs_keys``) is checked against the env's.
+- **Demo datasets** (Minari folders, ``.npz`` files; their checks and Dict-observation layouts):
+  see :mod:`~drlr.data.demo_io`.
 - **Online replay** (:func:`make_online_replay`) is TorchRL's prioritized buffer (the priority is
   the loss's ``td_error``), or its uniform buffer when ``alpha=0``, in RAM or memory-mapped.
 - **Demo storage** (:class:`DemoStorage`) is a separate fixed buffer.

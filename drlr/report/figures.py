@@ -141,19 +141,19 @@ def _finish(fig, path: Path) -> Path:
     return path
 
 
-def _panels(runs: Sequence[Run]):
-    """A 2 x 2 figure, the runs grouped by method, and a colour per method."""
+def _panels(runs: Sequence[Run], short: dict[str, str] | None = None):
+    """A 2 x 2 figure, the runs grouped by method, a colour and a legend name per method
+    (``short``, else :func:`short_names` of these runs)."""
     fig, axes = _plt().subplots(2, 2, figsize=FIGSIZE, dpi=DPI)
     groups = _by_method(runs)
-    return fig, axes, groups, _colours(groups)
+    return fig, axes, groups, _colours(groups), short or short_names(list(groups))
 
 
 def learning_curves(
     task: str, runs: Sequence[Run], path: Path, short: dict[str, str] | None = None
 ) -> Path:
     """``short``: legend names by method (default :func:`short_names` of these runs)."""
-    fig, axes, groups, colours = _panels(runs)
-    short = short or short_names(list(groups))
+    fig, axes, groups, colours, short = _panels(runs, short)
     for ax, (name, title) in zip(axes.flat, CURVES, strict=True):
         for method, group in sorted(groups.items()):
             _band(ax, group, name, colours[method], short[method])
@@ -227,8 +227,7 @@ def sample_efficiency(
 def diagnostics(
     task: str, runs: Sequence[Run], path: Path, short: dict[str, str] | None = None
 ) -> Path:
-    fig, axes, groups, colours = _panels(runs)
-    short = short or short_names(list(groups))
+    fig, axes, groups, colours, short = _panels(runs, short)
     for ax, (names, title) in zip(axes.flat, DIAGNOSTICS, strict=True):
         for method, group in sorted(groups.items()):
             for name, style in zip(names, ("-", "--"), strict=False):
