@@ -48,6 +48,7 @@ from drlr.losses.factory import (
 from drlr.losses.ibrl import IBRLLoss
 from drlr.losses.target_update import FusedSoftUpdate
 from drlr.modules.nets import make_critic, make_deterministic_actor, make_sac_actor
+from drlr.modules.standardize import Standardize
 from drlr.selection import (
     METRICS,
     NEAREST_DEMOS,
@@ -160,10 +161,43 @@ def _beyond_paper(algo_cfg: Mapping[str, Any]) -> dict[str, Any]:
     }
 
 
-def _with_bc(groups: dict[str, OptimizerGroup], loss) -> dict[str, OptimizerGroup]:
-    """The actor optimiser also steps on ``loss_bc`` when the loss computes it."""
+def _with_bc(groups: dict[str, OptimizerGroup], loss, algo_cfg) -> dict[str, OptimizerGroup]:
+    """The actor optimiser also steps on ``loss_bc`` when the loss computes it; the actor terms'
+    options (``bc_filter``, ``q_normalize``) are set on the loss."""
+    loss.configure_actor_terms(
+        algo_cfg.get("bc_filter") or "q", float(algo_cfg.get("q_normalize") or 0.0)
+    )
     if loss.bc_weight > 0:
         groups["actor"].loss_keys = [*groups["actor"].loss_keys, "loss_bc"]
+    return groups
+
+
+OBS_NORMS = ("none", "demo")
+
+
+def _actor_input(algo_cfg: Mapping[str, Any], obs_dim: int, ctx: BuildContext):
+    """pi's first layer: ``algo.obs_norm: demo`` standardises its input with the demo states'
+    mean and std, as mu's (:mod:`drlr.modules.standardize`); ``none`` (default): raw states."""
+    norm = algo_cfg.get("obs_norm") or "none"
+    if norm not in OBS_NORMS:
+        raise DrlrError(f"unknown algo.obs_norm {norm!r}: choose one of {OBS_NORMS}")
+    if norm == "none":
+        return None
+    if ctx.demo_states is None:
+        raise DrlrError(
+            f"algo.obs_norm=demo standardises with the demo states, and algo "
+            f"{algo_cfg['name']!r} loads none: pass demos.path=<dataset> or use obs_norm=none"
+        )
+    return Standardize(obs_dim).fit(ctx.demo_states)
+
+
+def _critic_warmup(groups: dict[str, OptimizerGroup], algo_cfg) -> dict[str, OptimizerGroup]:
+    """``algo.critic_warmup_steps`` N: the first N gradient steps train the critic alone; the
+    actor (and temperature) optimisers start at step N. 0 (default): from the first step."""
+    start = int(algo_cfg.get("critic_warmup_steps") or 0)
+    for name, group in groups.items():
+        if name != "critic":
+            group.start = start
     return groups
 
 
@@ -178,7 +212,12 @@ def _sac_family(
     """DRLRLoss-based methods (drlr, ibrl_sac, rlpd)."""
     sel = _selection(algo_cfg, ctx)
     act_dim = action_spec.shape[-1]
-    actor = make_sac_actor(obs_dim, action_spec, net_config(algo_cfg.get("actor_net")))
+    actor = make_sac_actor(
+        obs_dim,
+        action_spec,
+        net_config(algo_cfg.get("actor_net")),
+        _actor_input(algo_cfg, obs_dim, ctx),
+    )
     alpha, fixed = resolve_entropy(algo_cfg, ctx.task_defaults)
     use_batch_demos = algo_cfg.get("demo_batch_size", 0) > 0
     loss = DRLRLoss(
@@ -205,8 +244,13 @@ def _sac_family(
         loss=loss,
         exploration_policy=exploration,
         eval_policy=evaluation,
-        optimizers=_with_bc(
-            sac_optimizers(loss, algo_cfg, algo_cfg.get("actor_update_interval", 1)), loss
+        optimizers=_critic_warmup(
+            _with_bc(
+                sac_optimizers(loss, algo_cfg, algo_cfg.get("actor_update_interval", 1)),
+                loss,
+                algo_cfg,
+            ),
+            algo_cfg,
         ),
         tau=algo_cfg["tau"],
         reads_demo_rows=True,  # the loss weights demo rows itself (no boolean indexing)
@@ -221,7 +265,12 @@ def _td3_family(
     """IBRLLoss-based methods (ibrl, drlr_td3)."""
     sel = _selection(algo_cfg, ctx)
     act_dim = action_spec.shape[-1]
-    actor = make_deterministic_actor(obs_dim, action_spec, net_config(algo_cfg.get("actor_net")))
+    actor = make_deterministic_actor(
+        obs_dim,
+        action_spec,
+        net_config(algo_cfg.get("actor_net")),
+        _actor_input(algo_cfg, obs_dim, ctx),
+    )
     use_batch_demos = algo_cfg.get("demo_batch_size", 0) > 0
     loss = IBRLLoss(
         actor,
@@ -251,7 +300,9 @@ def _td3_family(
         loss=loss,
         exploration_policy=exploration,
         eval_policy=evaluation,
-        optimizers=_with_bc(actor_critic_optimizers(loss, algo_cfg, interval), loss),
+        optimizers=_critic_warmup(
+            _with_bc(actor_critic_optimizers(loss, algo_cfg, interval), loss, algo_cfg), algo_cfg
+        ),
         tau=algo_cfg["tau"],
         reads_demo_rows=True,  # the loss weights demo rows itself (no boolean indexing)
         extras={"demo_gaussian": _demo_gaussian(algo_cfg, ctx), "eval_policies": eval_policies},

@@ -54,6 +54,7 @@ _VMAP_CRITIC_CALLS = {
     "_vmap_qvalue_network00": True,
 }
 BC_ANNEALS = ("none", "selection")
+BC_FILTERS = ("q", "none")
 
 
 @dataclass
@@ -246,6 +247,33 @@ class BootstrapSelectionMixin:
             out.set("bc_filtered", filtered)
         return out
 
+    # -- actor terms beyond the paper ---------------------------------------------------------------
+    bc_filter = "q"  # Nair et al.'s Q-filter on the BC rows; "none": every row with a target
+    q_normalize = 0.0  # TD3+BC's alpha: the actor's RL term scaled by alpha / mean|Q|; 0 = off
+
+    def configure_actor_terms(self, bc_filter: str = "q", q_normalize: float = 0.0) -> None:
+        """Options of the actor's loss beyond the paper (``docs/beyond-the-paper.md``):
+
+        - ``bc_filter``: ``"q"`` (default) keeps the BC term of :meth:`_bc_loss` on the rows whose
+          target critic values a* above pi's action; ``"none"`` keeps it on every row with a target
+          (plain behaviour cloning, as in TD3+BC);
+        - ``q_normalize`` alpha > 0: the RL term of the actor loss (SAC's alpha log pi - Q, TD3's
+          -Q) is multiplied by lambda = alpha / mean_i |Q(s_i, pi(s_i))| (detached), TD3+BC's
+          normalisation (Fujimoto & Gu 2021, eq. 3, alpha = 2.5 there): with ``bc_weight`` 1 the
+          BC term and the RL term then keep comparable scales whatever the reward scale.
+        """
+        if bc_filter not in BC_FILTERS:
+            raise DrlrError(f"unknown bc_filter {bc_filter!r}: use one of {BC_FILTERS}")
+        if q_normalize < 0:
+            raise DrlrError(f"q_normalize must be >= 0 (0 = off), got {q_normalize}")
+        self.bc_filter, self.q_normalize = bc_filter, float(q_normalize)
+
+    def _normalized(self, loss: torch.Tensor, q: torch.Tensor) -> torch.Tensor:
+        """The per-row actor loss times TD3+BC's lambda = q_normalize / mean|Q| (unchanged when off)."""
+        if not self.q_normalize:
+            return loss
+        return loss * (self.q_normalize / q.detach().abs().mean().clamp_min(1e-6))
+
     # -- Q-filtered behaviour cloning --------------------------------------------------------------
     def _bc_loss(self, tensordict: TensorDictBase) -> tuple[torch.Tensor, torch.Tensor]:
         r"""Q-filtered behaviour cloning (Nair et al. 2018, "Overcoming exploration in reinforcement
@@ -298,7 +326,7 @@ class BootstrapSelectionMixin:
                 self.target_qvalue_network_params.batch_size[0], self.num_min, obs.device
             )
             better = self._target_q(obs, a_star, heads) > self._target_q(obs, pi.detach(), heads)
-            keep = better & has_target
+            keep = (better if self.bc_filter == "q" else torch.ones_like(better)) & has_target
         err = (pi - a_star).pow(2).sum(-1)
         term = torch.where(keep, err, torch.zeros_like(err)).mean()
         scale = self.bc_weight

@@ -195,7 +195,7 @@ class DRLRLoss(BootstrapSelectionMixin, SACLoss):
         obs = tensordict.get(self.tensor_keys.observation)
         q = self._critic_q(self._cached_detached_qvalue_params, obs, a)
         q = q.min(0)[0] if self.actor_q_reduction == "min" else q.mean(0)
-        loss = self._alpha * log_prob - q
+        loss = self._normalized(self._alpha * log_prob - q, q)
         return self._reduce_loss(loss, tensordict=tensordict, weights=weights), {
             "log_prob": log_prob.detach()
         }

@@ -41,11 +41,17 @@ from drlr.modules.nets import NetConfig
 
 @dataclass
 class OptimizerGroup:
-    """An optimiser over some parameters, driven by some loss terms every ``interval`` steps."""
+    """An optimiser over some parameters, driven by some loss terms every ``interval`` steps,
+    from gradient step ``start`` on (a critic warm-up holds the actor's groups back)."""
 
     optimizer: torch.optim.Optimizer
     loss_keys: Sequence[str]
     interval: int = 1
+    start: int = 0
+
+    def steps_at(self, step: int) -> bool:
+        """Whether this group's optimiser steps at gradient step ``step`` (counted from 0)."""
+        return step >= self.start and step % self.interval == 0
 
     @property
     def params(self) -> list[torch.Tensor]:

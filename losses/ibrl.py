@@ -130,7 +130,9 @@ class IBRLLoss(BootstrapSelectionMixin, TD3Loss):
         q = q.get(self.tensor_keys.state_action_value).squeeze(-1)
         q_red = q.mean(0) if self.actor_q_reduction == "mean" else q.min(0)[0]
         weights = self._maybe_get_priority_weight(tensordict)
-        loss = self._reduce_loss(-q_red, tensordict=tensordict, weights=weights)
+        loss = self._reduce_loss(
+            self._normalized(-q_red, q_red), tensordict=tensordict, weights=weights
+        )
         return loss, {"state_action_value_actor": q.detach()}
 
     def _rl_candidate(self, tensordict: TensorDictBase) -> tuple[torch.Tensor, torch.Tensor]:

@@ -33,6 +33,14 @@ compare_batch_size: 128    # demo states drawn per acting step / update for the 
 bc_weight: 0.0             # Q-filtered behaviour cloning (Nair et al. 2018) weight in the actor loss; 0 = off
 bc_anneal: none            # none | selection: scale bc_weight by the step's bootstrap_ref_selected
 demos_in_critic: false     # demo rows (demo_batch_size) also train the critic (RLPD); actor stays online
+# pi starts at mu (docs/beyond-the-paper.md); 0 / none = off, the published method
+obs_norm: none             # pi's input: none (raw states) | demo (standardised with the demo states' mean / std, as mu's)
+pretrain_steps: 0          # Adam steps (batch 256, actor_lr) fitting pi's deterministic action to pretrain_target on demo states before RL; 0 = off
+pretrain_target: null      # reference (mu's action at the noisy demo state) | demos (the demo action); null = reference when there is one
+pretrain_noise: null       # pretraining input noise in demo-std units; null = the reference's input_noise
+critic_warmup_steps: 0     # the first N gradient steps train the critic alone; actor and temperature start at step N
+bc_filter: q               # rows of the bc_weight term: q (Nair's Q-filter) | none (every row with a target: plain BC, as TD3+BC)
+q_normalize: 0.0           # TD3+BC's alpha: the actor's RL term scaled by alpha / mean|Q| (Fujimoto & Gu 2021: 2.5); 0 = off
 actor_net:                 # policy network; IBRL uses actor dropout (paper Appendix table: 0.1)
   hidden: [256, 256]
   activation: ReLU

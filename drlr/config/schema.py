@@ -256,6 +256,13 @@ class AlgoConfig(_Group):
     bc_weight: Float(0, what=" (0 = off)") = None
     bc_anneal: Choice("none", "selection") = None
     demos_in_critic: Bool() = None
+    obs_norm: Choice("none", "demo") = None
+    pretrain_steps: Count = None
+    pretrain_target: Choice("reference", "demos", nullable=True) = None
+    pretrain_noise: Float(0, nullable=True) = None
+    critic_warmup_steps: Count = None
+    bc_filter: Choice("q", "none") = None
+    q_normalize: Float(0, what=" (0 = off)") = None
     actor_net: NetConfig | None = None
     critic_net: NetConfig | None = None
 

@@ -94,13 +94,25 @@ def _action_bounds(action_spec: Bounded) -> tuple[torch.Tensor, torch.Tensor]:
     return space.low, space.high
 
 
+def _inputs(first: nn.Module | None) -> list[nn.Module]:
+    return [] if first is None else [first]
+
+
 def make_sac_actor(
-    obs_dim: int, action_spec: Bounded, cfg: NetConfig | None = None
+    obs_dim: int,
+    action_spec: Bounded,
+    cfg: NetConfig | None = None,
+    input_layer: nn.Module | None = None,
 ) -> ProbabilisticActor:
-    """SAC policy pi(a|s): tanh-squashed Gaussian, log-std bounded by TorchRL's ``NormalParamExtractor``."""
+    """SAC policy pi(a|s): tanh-squashed Gaussian, log-std bounded by TorchRL's ``NormalParamExtractor``.
+
+    ``input_layer``: a module applied to the observation first (e.g. a
+    :class:`~drlr.modules.standardize.Standardize`, ``algo.obs_norm: demo``)."""
     cfg = cfg or NetConfig()
     act_dim = action_spec.shape[-1]
-    net = nn.Sequential(mlp(obs_dim, 2 * act_dim, cfg), NormalParamExtractor())
+    net = nn.Sequential(
+        *_inputs(input_layer), mlp(obs_dim, 2 * act_dim, cfg), NormalParamExtractor()
+    )
     low, high = _action_bounds(action_spec)
     return ProbabilisticActor(
         TensorDictModule(net, in_keys=[OBSERVATION_KEY], out_keys=["loc", "scale"]),
@@ -124,12 +136,18 @@ class ScaledTanh(nn.Module):
 
 
 def make_deterministic_actor(
-    obs_dim: int, action_spec: Bounded, cfg: NetConfig | None = None
+    obs_dim: int,
+    action_spec: Bounded,
+    cfg: NetConfig | None = None,
+    input_layer: nn.Module | None = None,
 ) -> Actor:
-    """Deterministic policy mu(s) in the action box (TD3 actor, BC / TD3+BC reference policy)."""
+    """Deterministic policy mu(s) in the action box (TD3 actor, BC / TD3+BC reference policy);
+    ``input_layer`` as in :func:`make_sac_actor`."""
     cfg = cfg or NetConfig()
     low, high = _action_bounds(action_spec)
-    net = nn.Sequential(mlp(obs_dim, action_spec.shape[-1], cfg), ScaledTanh(low, high))
+    net = nn.Sequential(
+        *_inputs(input_layer), mlp(obs_dim, action_spec.shape[-1], cfg), ScaledTanh(low, high)
+    )
     return Actor(net, in_keys=[OBSERVATION_KEY], spec=action_spec)
 
 

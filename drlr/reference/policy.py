@@ -30,6 +30,7 @@ from drlr import DrlrError
 from drlr.files.output_files import atomic_output
 from drlr.losses.factory import net_config
 from drlr.modules.nets import ScaledTanh, make_critic, make_deterministic_actor
+from drlr.modules.standardize import Standardize
 from drlr.modules.stacked_members import StackedMembers
 
 KINDS = ("bc", "td3bc")
@@ -205,24 +206,6 @@ def _fit_td3bc(actor, demos, obs_dim, action_spec, ref_cfg, gen) -> None:
 
 
 # ------------------------------------------------------------------------------- the network
-
-
-class Standardize(nn.Module):
-    """(s - mean) / std with the demo statistics as buffers (saved in the checkpoint)."""
-
-    def __init__(self, obs_dim: int) -> None:
-        super().__init__()
-        self.register_buffer("mean", torch.zeros(obs_dim))
-        self.register_buffer("std", torch.ones(obs_dim))
-
-    def fit(self, states: torch.Tensor) -> None:
-        self.mean.copy_(states.mean(0))
-        self.std.copy_(
-            states.std(0).clamp_min(1e-3) if states.shape[0] > 1 else torch.ones_like(self.std)
-        )
-
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return (x - self.mean) / self.std
 
 
 _MEMBER_BUFFER_LAYERS = {

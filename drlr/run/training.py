@@ -43,6 +43,7 @@ from drlr.run.assembly import (
     run_reference,
     seed_everything,
 )
+from drlr.run.actor_pretrain import log_pretrained_at_start, pretrain_at_start
 from drlr.run.checkpoint import (
     latest_checkpoint,
     load_state,
@@ -133,6 +134,9 @@ class TrainingRun:
         self.algorithm = build_algorithm(
             cfg, self.obs_dim, self.action_spec, self.demos, self.reference
         )
+        pretrained = (  # pi starts at mu (algo.pretrain_steps); a resumed run restores its weights
+            {} if resume else pretrain_at_start(cfg, self.algorithm, self.demos, self.reference)
+        )
         self._build_data()
         self._build_trainer()
         self.reference_eval = (
@@ -145,6 +149,15 @@ class TrainingRun:
                 self.logger,
                 bool(cfg.env.get("success_on_termination", False)),
             )
+        )
+        episodes = int(cfg.reference.get("eval_episodes", 5))
+        log_pretrained_at_start(
+            pretrained,
+            self.algorithm.eval_policy,
+            self.eval_env,
+            episodes,
+            self.logger,
+            bool(cfg.env.get("success_on_termination", False)),
         )
         if self.resume_state is not None:
             self._restore(self.resume_state)

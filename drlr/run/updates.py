@@ -73,9 +73,7 @@ class AlgorithmStepper(OptimizationStepper):
     def _update(self, sub_batch: TensorDictBase) -> dict[str, torch.Tensor]:
         batch = self._loss_batch(sub_batch)
         active = [
-            g
-            for g in self.algorithm.optimizers.values()
-            if self.optimizer_step_count % g.interval == 0
+            g for g in self.algorithm.optimizers.values() if g.steps_at(self.optimizer_step_count)
         ]
         loss, skipped = self.algorithm.loss, self._actor_terms_unused(active)
         if skipped:  # only losses that declare actor_output_keys (drlr's) read the flag
@@ -110,7 +108,9 @@ class AlgorithmStepper(OptimizationStepper):
         computed values."""
         scalars = {k: v for k, v in losses.items() if isinstance(v, torch.Tensor) and v.ndim == 0}
         actor_keys = getattr(self.algorithm.loss, "actor_output_keys", ())
-        if skipped:
+        if skipped:  # (none yet during a critic warm-up: the actor terms are not logged then)
+            for key in actor_keys:
+                scalars.pop(key, None)
             scalars.update(self._last_actor_terms)
         else:
             self._last_actor_terms = {k: scalars[k].detach() for k in actor_keys if k in scalars}
