@@ -1,5 +1,6 @@
-"""``drlr bench``: a tiny real run (floor + drlr's SAC loop, pinned subprocesses), the summary maths
-and the probe's self-time accounting."""
+"""``drlr bench``: a tiny real run (floor + drlr's SAC loop, pinned subprocesses), every registered
+algorithm's floor, the floors' command lines, the summary maths and the probe's self-time
+accounting. The floors' own maths: ``tests/test_bench_floors.py``."""
 
 from __future__ import annotations
 
@@ -11,8 +12,10 @@ import time
 import pytest
 
 from drlr import DrlrError
-from drlr.bench import PARTS, LoopProbe, format_tables, make_plan, summarise
+from drlr.bench import FLOORS, PARTS, LoopProbe, floor_of, format_tables, make_plan, summarise
+from drlr.bench.plan import floor_job
 from drlr.cli import main
+from drlr.losses import ALGORITHMS
 
 
 def _spin(seconds: float) -> None:
@@ -53,9 +56,44 @@ def test_bench_runs_floor_and_drlr_and_prints_ratio(tmp_path, capsys):
     assert sum(sac["parts_ms"].values()) == pytest.approx(sac["cpu_ms_per_step"], rel=0.02)
 
 
-def test_bench_rejects_an_algo_without_floor(capsys):
-    assert main(["bench", "algos=td3"]) == 2
-    assert "no floor for algo 'td3'" in capsys.readouterr().err
+def test_bench_rejects_an_unknown_algo(capsys):
+    assert main(["bench", "algos=nope"]) == 2
+    assert "unknown algo 'nope'" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("algo", sorted(ALGORITHMS))
+def test_every_registered_algorithm_has_a_floor(algo):
+    assert floor_of(algo) in FLOORS
+
+
+def test_floors_follow_the_loss_family_and_the_reference():
+    """SAC losses without / with a reference policy, TD3 losses without / with one."""
+    expected = {
+        "sac": "floor_sac",
+        "rlpd": "floor_sac",
+        "drlr": "floor_drlr",
+        "drlr_qfilter": "floor_drlr",
+        "ibrl_sac": "floor_drlr",
+        "td3": "floor_td3",
+        "ibrl": "floor_ibrl",
+        "drlr_td3": "floor_ibrl",
+    }
+    assert {a: floor_of(a) for a in expected} == expected
+
+
+def test_floor_drlr_gets_the_demos_and_the_reference_shape_drlr_train_builds(tmp_path):
+    opts = {"env": "open_drawer", "algos": "drlr", "frames": 400, "rounds": 1, "warmup": None}
+    plan = make_plan({**opts, "cores": None, "seed": 0, "ref_steps": None}, tmp_path)
+    job = floor_job(plan, "open_drawer", "floor_drlr", {"demo_path": "/demos"})
+    cmd = job.command
+    assert cmd[1:3] == ["-m", "drlr.bench.floors.drlr"]
+    arg = lambda name: cmd[cmd.index(name) + 1]  # noqa: E731
+    assert arg("--demos") == "/demos" and arg("--round-frames") == "200"
+    ref = json.loads(arg("--ref-json"))
+    assert ref["ensemble"] == 5 and ref["net"]["hidden"] == [256, 256]  # the drawer's BC ensemble
+    algo = json.loads(arg("--algo-json"))
+    assert (algo["name"], algo["batch_size"], algo["demo_batch_size"]) == ("drlr", 128, 128)
+    assert (algo["alpha_init"], algo["fixed_alpha"]) == (0.1, False)  # the drawer's task defaults
 
 
 def test_plan_rounds_frames_to_whole_collector_batches(tmp_path):
@@ -76,7 +114,7 @@ def test_plan_rounds_frames_to_whole_collector_batches(tmp_path):
         make_plan({**opts, "cores": "99"}, tmp_path)
 
 
-def test_summary_takes_medians_and_divides_by_the_family_floor():
+def test_summary_takes_medians_and_divides_by_the_algos_floor():
     def result(program, rate, cpu, rnd):
         return {
             "env": "e",
@@ -88,19 +126,21 @@ def test_summary_takes_medians_and_divides_by_the_family_floor():
         }
 
     results = [
-        result("floor_sac", 100.0, 10.0, 0),
-        result("floor_sac", 80.0, 12.0, 1),
-        result("floor_sac", 90.0, 11.0, 2),
+        result("floor_drlr", 100.0, 10.0, 0),
+        result("floor_drlr", 80.0, 12.0, 1),
+        result("floor_drlr", 90.0, 11.0, 2),
         result("drlr", 45.0, 20.0, 0),
         result("drlr", 30.0, 30.0, 1),
         result("drlr", 60.0, 16.0, 2),
         result("ibrl", 5.0, 200.0, 0),
+        result("sac", 50.0, 9.0, 0),
     ]
     rows = {r["program"]: r for r in summarise(results)}
-    assert rows["floor_sac"]["steps_per_s"] == 90.0 and rows["floor_sac"]["vs_floor"] == 1.0
+    assert rows["floor_drlr"]["steps_per_s"] == 90.0 and rows["floor_drlr"]["vs_floor"] == 1.0
     assert rows["drlr"]["steps_per_s"] == 45.0 and rows["drlr"]["cpu_ms_per_step"] == 20.0
     assert rows["drlr"]["vs_floor"] == pytest.approx(0.5)
-    assert rows["ibrl"]["vs_floor"] is None  # no TD3 floor ran
+    assert rows["ibrl"]["vs_floor"] is None  # floor_ibrl did not run
+    assert rows["sac"]["vs_floor"] is None  # nor floor_sac: sac is not divided by floor_drlr
     table = format_tables(list(rows.values()))
     assert rows["drlr"]["cpu_vs_floor"] == pytest.approx(11.0 / 20.0)
     assert "| e | drlr | 45.0 | 20.00 | 0.50 | 0.55 |" in table
