@@ -1,4 +1,4 @@
-"""Shared fixtures: small configs, tiny demo datasets and a CLI runner."""
+"""Shared fixtures: small configs, tiny demo datasets, one torch thread and a CLI runner."""
 
 from __future__ import annotations
 
@@ -35,6 +35,17 @@ def run_cli(*args: str, cwd: Path, timeout: float = 300) -> subprocess.Completed
         text=True,
         timeout=timeout,
     )
+
+
+@pytest.fixture
+def one_thread():
+    """One torch thread for the test, restored after: with tiny networks intra-op threads only
+    contend on a shared CPU (30x slower measured here). A module opts in with
+    ``pytestmark = pytest.mark.usefixtures("one_thread")``."""
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
 
 
 @pytest.fixture

@@ -1,48 +1,21 @@
 """Every algorithm config builds, takes a gradient step on a mixed batch, and names its eval policies."""
 
-from importlib.resources import files
-
 import pytest
 import torch
-import yaml
+from small_algos import OBS, SPEC, random_transitions, small_algo_cfg
 from tensordict import TensorDict
-from torchrl.data import Bounded
 
-from drlr.data import DemoStorage, MixedSampler, as_transitions, make_online_replay, transitions
+from drlr.data import DemoStorage, MixedSampler, as_transitions, make_online_replay
 from drlr.losses import ALGORITHMS, BuildContext, make_algorithm
 from drlr.modules.nets import make_deterministic_actor
 from drlr.run.updates import AlgorithmStepper
-
-SPEC = Bounded(-torch.ones(2), torch.ones(2), (2,))
-OBS = 3
-
-
-def _transitions(n, is_demo):
-    z = torch.zeros(n, dtype=torch.bool)
-    return transitions(
-        torch.randn(n, OBS),
-        SPEC.rand((n,)),
-        torch.randn(n),
-        torch.randn(n, OBS),
-        z,
-        z,
-        is_demo=is_demo,
-    )
-
-
-def _cfg(name):
-    cfg = yaml.safe_load((files("drlr.configs") / "algo" / f"{name}.yaml").read_text())
-    for net in ("actor_net", "critic_net"):
-        cfg[net] = {**cfg.get(net, {}), "hidden": [16, 16]}
-    cfg["batch_size"], cfg["demo_batch_size"] = 16, min(cfg.get("demo_batch_size", 0), 8)
-    return cfg
 
 
 @pytest.mark.parametrize("name", sorted(ALGORITHMS))
 def test_builds_steps_and_names_eval_policies(name, tmp_path):
     torch.manual_seed(0)
-    demos = DemoStorage(_transitions(40, True))
-    cfg = _cfg(name)
+    demos = DemoStorage(random_transitions(40, True))
+    cfg = small_algo_cfg(name)
     reference = (
         make_deterministic_actor(OBS, SPEC).requires_grad_(False)
         if cfg.get("uses_reference")
@@ -52,7 +25,9 @@ def test_builds_steps_and_names_eval_policies(name, tmp_path):
         cfg, OBS, SPEC, BuildContext(demo_states=demos.states, reference=reference)
     )
     online = make_online_replay(100, alpha=0.6, beta=0.4, scratch_dir=tmp_path / "mm")
-    online.extend(as_transitions(TensorDict(_transitions(60, False).exclude("is_demo"), [60])))
+    online.extend(
+        as_transitions(TensorDict(random_transitions(60, False).exclude("is_demo"), [60]))
+    )
     sampler = MixedSampler(online, demos, cfg["batch_size"], cfg["demo_batch_size"])
     stepper = AlgorithmStepper(algo, sampler, cfg.get("grad_clip"), bool(cfg.get("demos_in_loss")))
     before = [p.detach().clone() for p in algo.loss.parameters()]

@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import pytest
 import torch
+from small_algos import OBS, SPEC, random_transitions, small_algo_cfg
 from tensordict import TensorDict
-from test_algorithms import OBS, SPEC, _cfg, _transitions
 
 from drlr import DrlrError
 from drlr.config.schema import config_errors
@@ -19,8 +19,8 @@ from drlr.selection import ActionSelector
 
 def _build(name: str, **overrides):
     torch.manual_seed(0)
-    demos = DemoStorage(_transitions(40, True))
-    cfg = {**_cfg(name), **overrides}
+    demos = DemoStorage(random_transitions(40, True))
+    cfg = {**small_algo_cfg(name), **overrides}
     reference = make_deterministic_actor(OBS, SPEC).requires_grad_(False)
     algo = make_algorithm(
         cfg, OBS, SPEC, BuildContext(demo_states=demos.states, reference=reference)
@@ -38,7 +38,9 @@ def test_the_critic_bootstraps_with_pi_while_the_selector_still_acts(name, tmp_p
     algo, demos, cfg = _build(name, bootstrap_rule="none")
     assert algo.loss.rule == "none" and _selector(algo).rule == "drlr"
     online = make_online_replay(100, alpha=0.6, beta=0.4, scratch_dir=tmp_path / "mm")
-    online.extend(as_transitions(TensorDict(_transitions(60, False).exclude("is_demo"), [60])))
+    online.extend(
+        as_transitions(TensorDict(random_transitions(60, False).exclude("is_demo"), [60]))
+    )
     sampler = MixedSampler(online, demos, cfg["batch_size"], cfg["demo_batch_size"])
     stepper = AlgorithmStepper(algo, sampler, cfg.get("grad_clip"), bool(cfg.get("demos_in_loss")))
     out = stepper.step(None, sampler.sample())
@@ -61,7 +63,7 @@ def test_a_bootstrap_rule_needs_what_its_rule_needs():
     assert "algo.bootstrap_rule='best'" in config_errors({"algo": {"bootstrap_rule": "best"}})[0]
     with pytest.raises(DrlrError, match="needs demonstrations"):
         make_algorithm(
-            {**_cfg("ibrl_sac"), "bootstrap_rule": "drlr"},
+            {**small_algo_cfg("ibrl_sac"), "bootstrap_rule": "drlr"},
             OBS,
             SPEC,
             BuildContext(demo_states=None, reference=make_deterministic_actor(OBS, SPEC)),

@@ -8,7 +8,6 @@ deterministic), SAC with its mean action. The long version is ``benchmarks/learn
 """
 
 import pytest
-import torch
 from omegaconf import OmegaConf
 
 from drlr.config import compose
@@ -33,13 +32,7 @@ BUDGET = [
 ]
 
 
-@pytest.fixture(autouse=True)
-def one_thread():
-    """Tiny networks: intra-op threads only contend on a shared CPU."""
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
+pytestmark = pytest.mark.usefixtures("one_thread")  # tiny networks (tests/conftest.py)
 
 
 @pytest.fixture(scope="module")

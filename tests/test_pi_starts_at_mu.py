@@ -6,8 +6,8 @@ from __future__ import annotations
 
 import pytest
 import torch
+from small_algos import OBS, SPEC, random_transitions, small_algo_cfg
 from tensordict import TensorDict
-from test_algorithms import OBS, SPEC, _cfg, _transitions
 
 from drlr import DrlrError
 from drlr.data import DemoStorage, MixedSampler, as_transitions, make_online_replay
@@ -19,8 +19,8 @@ from drlr.run.updates import AlgorithmStepper
 
 def _build(name: str, demos=None, **overrides):
     torch.manual_seed(0)
-    demos = demos if demos is not None else DemoStorage(_transitions(40, True))
-    cfg = {**_cfg(name), **overrides}
+    demos = demos if demos is not None else DemoStorage(random_transitions(40, True))
+    cfg = {**small_algo_cfg(name), **overrides}
     reference = make_deterministic_actor(OBS, SPEC).requires_grad_(False)
     ctx = BuildContext(demo_states=demos.states, reference=reference)
     return make_algorithm(cfg, OBS, SPEC, ctx), demos, cfg, reference
@@ -117,11 +117,11 @@ def test_obs_norm_demo_feeds_pi_the_standardised_state(name):
 
 
 def test_obs_norm_needs_demos_and_a_known_choice():
-    cfg = {**_cfg("sac"), "obs_norm": "demo"}
+    cfg = {**small_algo_cfg("sac"), "obs_norm": "demo"}
     with pytest.raises(DrlrError, match="obs_norm=demo standardises with the demo states"):
         make_algorithm(cfg, OBS, SPEC, BuildContext())
     with pytest.raises(DrlrError, match="unknown algo.obs_norm"):
-        make_algorithm({**_cfg("sac"), "obs_norm": "running"}, OBS, SPEC, BuildContext())
+        make_algorithm({**small_algo_cfg("sac"), "obs_norm": "running"}, OBS, SPEC, BuildContext())
 
 
 # ------------------------------------------------------------------------- critic warm-up
@@ -130,7 +130,7 @@ def test_obs_norm_needs_demos_and_a_known_choice():
 def test_the_critic_warms_up_alone_then_the_actor_moves(tmp_path):
     algo, demos, cfg, _ = _build("drlr", critic_warmup_steps=3)
     online = make_online_replay(100, alpha=0.0, beta=0.4, scratch_dir=tmp_path / "mm")
-    online.extend(as_transitions(TensorDict(_transitions(60, False).exclude("is_demo"), [60])))
+    online.extend(as_transitions(TensorDict(random_transitions(60, False).exclude("is_demo"), [60])))
     sampler = MixedSampler(online, demos, cfg["batch_size"], cfg["demo_batch_size"])
     stepper = AlgorithmStepper(algo, sampler, cfg.get("grad_clip"), False)
     critic = lambda: torch.cat([p.detach().reshape(-1) for p in algo.optimizers["critic"].params])  # noqa: E731

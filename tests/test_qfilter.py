@@ -6,20 +6,20 @@ deterministic action is pi(s) = tanh(0.5 s0).
 """
 
 import random
-from importlib.resources import files
 
 import numpy as np
 import pytest
 import torch
-import yaml
 from fixed_nets import HEADS, batch, const_policy, critic, q_by_hand
+from small_algos import OBS, random_transitions, small_algo_cfg
+from small_algos import SPEC as SPEC_2D
 from tensordict import TensorDict
 from torchrl.data import Bounded
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 from torchrl.objectives.sac import compute_rsample_log_prob
 
 from drlr import DrlrError
-from drlr.data import DemoStorage, MixedSampler, as_transitions, make_online_replay, transitions
+from drlr.data import DemoStorage, MixedSampler, as_transitions, make_online_replay
 from drlr.losses import BuildContext, DRLRLoss, IBRLLoss, make_algorithm
 from drlr.modules.nets import NetConfig, make_deterministic_actor, make_sac_actor
 from drlr.run.evaluation import evaluation_gaps
@@ -213,36 +213,19 @@ def test_bad_options_are_one_clear_error():
         make(bc_weight=1.0, bc_anneal="linear")
     with pytest.raises(DrlrError, match="needs a selection rule"):
         make("none", bc_weight=1.0, bc_anneal="selection")
-    cfg = _cfg("drlr")
+    cfg = small_algo_cfg("drlr")
     cfg.update(demos_in_critic=True, demo_batch_size=0)
     with pytest.raises(DrlrError, match="demos_in_critic needs demo rows"):
         _algorithm(cfg)
 
 
 # -- through the algorithm configs and the stepper -------------------------------------------------
-OBS, SPEC2 = 3, Bounded(-torch.ones(2), torch.ones(2), (2,))
-
-
-def _transitions(n, is_demo):
-    z = torch.zeros(n, dtype=torch.bool)
-    obs, nxt = torch.randn(n, OBS), torch.randn(n, OBS)
-    return transitions(obs, SPEC2.rand((n,)), torch.randn(n), nxt, z, z, is_demo=is_demo)
-
-
-def _cfg(name):
-    cfg = yaml.safe_load((files("drlr.configs") / "algo" / f"{name}.yaml").read_text())
-    for net in ("actor_net", "critic_net"):
-        cfg[net] = {**cfg.get(net, {}), "hidden": [16, 16]}
-    cfg["batch_size"], cfg["demo_batch_size"] = 16, min(cfg.get("demo_batch_size", 0), 8)
-    return cfg
-
-
 def _algorithm(cfg):
     torch.manual_seed(0)
-    demos = DemoStorage(_transitions(40, True))
-    reference = make_deterministic_actor(OBS, SPEC2).requires_grad_(False)
+    demos = DemoStorage(random_transitions(40, True))
+    reference = make_deterministic_actor(OBS, SPEC_2D).requires_grad_(False)
     algo = make_algorithm(
-        cfg, OBS, SPEC2, BuildContext(demo_states=demos.states, reference=reference)
+        cfg, OBS, SPEC_2D, BuildContext(demo_states=demos.states, reference=reference)
     )
     return algo, demos
 
@@ -252,7 +235,9 @@ def _run_steps(cfg, tmp_path, steps=4):
     np.random.seed(0)
     random.seed(0)
     online = make_online_replay(100, alpha=0.6, beta=0.4, scratch_dir=tmp_path)
-    online.extend(as_transitions(TensorDict(_transitions(60, False).exclude("is_demo"), [60])))
+    online.extend(
+        as_transitions(TensorDict(random_transitions(60, False).exclude("is_demo"), [60]))
+    )
     sampler = MixedSampler(online, demos, cfg["batch_size"], cfg["demo_batch_size"])
     stepper = AlgorithmStepper(algo, sampler, cfg.get("grad_clip"), bool(cfg.get("demos_in_loss")))
     logs = [stepper.step(None, sampler.sample()) for _ in range(steps)]
@@ -261,7 +246,7 @@ def _run_steps(cfg, tmp_path, steps=4):
 
 @pytest.mark.parametrize("name", ["drlr", "drlr_td3", "ibrl_sac"])
 def test_options_absent_or_off_give_identical_steps(name, tmp_path):
-    absent = _cfg(name)
+    absent = small_algo_cfg(name)
     for key in ("bc_weight", "bc_anneal", "demos_in_critic"):
         absent.pop(key)
     off = {**absent, "bc_weight": 0.0, "bc_anneal": "none", "demos_in_critic": False}
@@ -278,7 +263,7 @@ def test_options_absent_or_off_give_identical_steps(name, tmp_path):
 
 
 def test_drlr_qfilter_config_steps_with_bc_and_demo_rows(tmp_path):
-    cfg = _cfg("drlr_qfilter")
+    cfg = small_algo_cfg("drlr_qfilter")
     assert cfg["bc_weight"] > 0 and cfg["demos_in_critic"] and cfg["rule"] == "drlr"
     cfg["actor_update_interval"] = 2
     algo, logs, _ = _run_steps(cfg, tmp_path, steps=2)
@@ -288,7 +273,7 @@ def test_drlr_qfilter_config_steps_with_bc_and_demo_rows(tmp_path):
     # step 2: the actor does not update; its terms (loss_bc included) are the last ones reported
     assert torch.equal(logs[1]["loss_bc"], logs[0]["loss_bc"])
     # drlr_qfilter is drlr plus the three keys, nothing else
-    drlr = _cfg("drlr")
+    drlr = small_algo_cfg("drlr")
     differ = {k for k in {*cfg, *drlr} if cfg.get(k) != drlr.get(k)}
     assert differ == {"name", "bc_weight", "demos_in_critic", "actor_update_interval"}
 

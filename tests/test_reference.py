@@ -14,13 +14,7 @@ FAST = {"steps": 300, "lr": 3e-3, "batch_size": 128, "gamma": 0.5, "net": {"hidd
 FAST["critic_net"] = FAST["net"]
 
 
-@pytest.fixture(autouse=True)
-def one_thread():
-    """Tiny networks: intra-op threads only contend on a shared CPU (30x slower measured here)."""
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
+pytestmark = pytest.mark.usefixtures("one_thread")  # tiny networks (tests/conftest.py)
 
 
 def linear_expert_demos(n=256, seed=0):
