@@ -55,6 +55,7 @@ from drlr.selection import (
     NONE,
     ActionSelector,
     InferenceMode,
+    Selection,
     get_rule,
 )
 
@@ -77,9 +78,9 @@ def bootstrap_rule(algo_cfg: Mapping[str, Any]) -> str:
     return algo_cfg.get("bootstrap_rule") or algo_cfg.get("rule", "none")
 
 
-def _selection(algo_cfg: Mapping[str, Any], ctx: BuildContext) -> dict[str, Any]:
-    """Selection keyword arguments of the acting selector (``rule`` = ``algo.rule``); the loss
-    takes them with its own rule (:func:`_loss_selection`). Validates the context."""
+def _selection(algo_cfg: Mapping[str, Any], ctx: BuildContext) -> Selection:
+    """The acting selector's :class:`~drlr.selection.Selection` (``rule`` = ``algo.rule``); the
+    loss takes it with its own rule (:func:`_loss_selection`). Validates the context."""
     rule = algo_cfg.get("rule", "none")
     metric = algo_cfg.get("metric", "euclidean")
     if metric not in METRICS:
@@ -90,18 +91,17 @@ def _selection(algo_cfg: Mapping[str, Any], ctx: BuildContext) -> dict[str, Any]
     uses_nearest = NEAREST_DEMOS in (get_rule(rule).side, get_rule(bootstrap_rule(algo_cfg)).side)
     if uses_nearest and metric == "mahalanobis":
         whitener = DemoGaussian(ctx.demo_states, algo_cfg.get("ridge", 1e-3)).whitener
-    return {
-        "rule": rule,
-        "k": algo_cfg.get("k", 5),
-        "beta": algo_cfg.get("beta", 10.0),
-        "num_min": algo_cfg.get("num_min", 2),
-        "whitener": whitener,
-    }
+    return Selection.from_config(algo_cfg, whitener).replace(rule=rule)
 
 
-def _loss_selection(algo_cfg: Mapping[str, Any], sel: dict[str, Any]) -> dict[str, Any]:
-    """The selection keyword arguments of the loss: the acting ones with the bootstrap's rule."""
-    return {**sel, "rule": bootstrap_rule(algo_cfg)}
+def _loss_selection(algo_cfg: Mapping[str, Any], sel: Selection) -> Selection:
+    """The loss's selection: the acting one with the bootstrap's rule; with demo rows in the
+    batch (``demo_batch_size`` > 0) the comparison reads those instead of drawing states."""
+    use_batch_demos = algo_cfg.get("demo_batch_size", 0) > 0
+    return sel.replace(
+        rule=bootstrap_rule(algo_cfg),
+        compare_batch_size=0 if use_batch_demos else sel.compare_batch_size,
+    )
 
 
 def _loss_reference(algo_cfg: Mapping[str, Any], ctx: BuildContext):
@@ -132,7 +132,7 @@ def _policies(
     ``rl`` (pi's deterministic action: what is deployed) and, with a reference policy, ``hybrid``
     (the selector under deterministic exploration, which adds no noise: IBRL's evaluation).
     """
-    if get_rule(sel["rule"]).side == NONE:
+    if get_rule(sel.rule).side == NONE:
         return rl_policy, actor, {"rl": actor}
     selector = ActionSelector(
         rl_policy,
@@ -140,8 +140,7 @@ def _policies(
         loss.qvalue_network,
         loss.target_qvalue_network_params,
         ctx.demo_states,
-        compare_batch_size=algo_cfg.get("compare_batch_size", 128),
-        **sel,
+        selection=sel,
     )
     selector.refresh_demo_value()
     return selector, actor, {"rl": actor, "hybrid": selector}
@@ -219,13 +218,11 @@ def _sac_family(
         _actor_input(algo_cfg, obs_dim, ctx),
     )
     alpha, fixed = resolve_entropy(algo_cfg, ctx.task_defaults)
-    use_batch_demos = algo_cfg.get("demo_batch_size", 0) > 0
     loss = DRLRLoss(
         actor,
         _critics(algo_cfg, obs_dim, act_dim, 2),
         _loss_reference(algo_cfg, ctx),
         demo_states=ctx.demo_states,
-        compare_batch_size=0 if use_batch_demos else algo_cfg.get("compare_batch_size", 128),
         demos_in_loss=algo_cfg.get("demos_in_loss", False),
         actor_q_reduction=algo_cfg.get("actor_q_reduction", "min"),
         loss_function=algo_cfg.get("loss_function", "l2"),
@@ -233,7 +230,7 @@ def _sac_family(
         fixed_alpha=fixed,
         target_entropy=_target_entropy(algo_cfg, act_dim),
         action_spec=action_spec,
-        **_loss_selection(algo_cfg, sel),
+        selection=_loss_selection(algo_cfg, sel),
         **_beyond_paper(algo_cfg),
     )
     loss.make_value_estimator(ValueEstimators.TD0, gamma=algo_cfg["gamma"])
@@ -271,20 +268,18 @@ def _td3_family(
         net_config(algo_cfg.get("actor_net")),
         _actor_input(algo_cfg, obs_dim, ctx),
     )
-    use_batch_demos = algo_cfg.get("demo_batch_size", 0) > 0
     loss = IBRLLoss(
         actor,
         _critics(algo_cfg, obs_dim, act_dim, 5),
         _loss_reference(algo_cfg, ctx),
         demo_states=ctx.demo_states,
-        compare_batch_size=0 if use_batch_demos else algo_cfg.get("compare_batch_size", 128),
         demos_in_loss=algo_cfg.get("demos_in_loss", True),
         actor_q_reduction=algo_cfg.get("actor_q_reduction", "min"),
         action_spec=action_spec,
         policy_noise=algo_cfg["policy_noise"],
         noise_clip=algo_cfg["noise_clip"],
         loss_function=algo_cfg.get("loss_function", "l2"),
-        **_loss_selection(algo_cfg, sel),
+        selection=_loss_selection(algo_cfg, sel),
         **_beyond_paper(algo_cfg),
     )
     loss.make_value_estimator(ValueEstimators.TD0, gamma=algo_cfg["gamma"])

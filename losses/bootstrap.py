@@ -36,6 +36,7 @@ from drlr.selection import (
     DEMO_SIDES,
     NEAREST_DEMOS,
     NONE,
+    Selection,
     ensemble_q,
     get_rule,
     masked_mean,
@@ -123,19 +124,15 @@ class BootstrapSelectionMixin:
     def _init_selection(
         self,
         reference: TensorDictModuleBase | None,
+        selection: Selection,
         *,
-        rule: str,
         demo_states: torch.Tensor | None,
-        compare_batch_size: int,
-        k: int,
-        whitener: torch.Tensor | None,
-        beta: float,
-        num_min: int,
         demos_in_loss: bool,
         demos_in_critic: bool = False,
         bc_weight: float = 0.0,
         bc_anneal: str = "none",
     ) -> None:
+        rule = selection.rule
         side = get_rule(rule).side
         if bc_weight < 0:
             raise DrlrError(
@@ -154,14 +151,16 @@ class BootstrapSelectionMixin:
         if reference is not None:
             reference.requires_grad_(False)
         self.__dict__["reference"] = reference  # frozen, outside parameters() and state_dict()
-        self.rule, self.side, self.k, self.beta, self.num_min = rule, side, k, beta, num_min
-        self.compare_batch_size, self.demos_in_loss = compare_batch_size, demos_in_loss
+        self.selection = selection
+        self.rule, self.side, self.k, self.beta = rule, side, selection.k, selection.beta
+        self.num_min, self.compare_batch_size = selection.num_min, selection.compare_batch_size
+        self.demos_in_loss = demos_in_loss
         self.demos_in_critic = demos_in_critic
         self.bc_weight, self.bc_anneal = float(bc_weight), bc_anneal
         self._critic_term = False  # True while the critic loss reads the row weights
         demo = None if demo_states is None else demo_states.detach().clone()
         self.register_buffer("demo_states", demo, persistent=False)
-        self.register_buffer("whitener", whitener, persistent=False)
+        self.register_buffer("whitener", selection.whitener, persistent=False)
         self._last_bootstrap: dict[str, torch.Tensor] = {}
         self._demo_next_obs: torch.Tensor | None = None  # set by _forward_mixed for one call
         self._demo_next_mu: torch.Tensor | None = None  # their stored mu(s'), when the batch has it

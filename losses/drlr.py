@@ -14,7 +14,7 @@ from torchrl.objectives.utils import distance_loss
 
 from drlr.losses.bootstrap import BootstrapSelectionMixin, SelectionKeys
 from drlr.modules.tanh_gaussian import TanhGaussianHead
-from drlr.selection import ensemble_q
+from drlr.selection import Selection, ensemble_q
 
 ACTOR_Q_REDUCTIONS = ("min", "mean")
 
@@ -33,7 +33,9 @@ class DRLRLoss(BootstrapSelectionMixin, SACLoss):
     where a* is chosen by ``rule`` (see :mod:`drlr.selection`; ``"drlr"`` is the paper's rule:
     mu(s_{t+1}) for the whole batch when the mean Q'(s', mu(s')) over demo states s' beats the mean
     Q'(s_{t+1}, pi(s_{t+1})) over the online rows, else the RL sample). Q' is the min over the twin
-    target heads, or over a random pair of an ensemble (``num_min``). Notes:
+    target heads, or over a random pair of an ensemble (``num_min``). The rule and its settings
+    come as one :class:`~drlr.selection.Selection` (``selection=``; ``rule="..."`` alone is a
+    shortcut, default ``"drlr"``). Notes:
 
     - the entropy term always uses the log-prob of the RL sample, even when mu's action wins; the
       authors' code does so and this loss keeps it;
@@ -93,13 +95,9 @@ class DRLRLoss(BootstrapSelectionMixin, SACLoss):
         qvalue_network: TensorDictModuleBase | list[TensorDictModuleBase],
         reference: TensorDictModuleBase | None = None,
         *,
-        rule: str = "drlr",
+        rule: str | None = None,
+        selection: Selection | None = None,
         demo_states: torch.Tensor | None = None,
-        compare_batch_size: int = 0,
-        k: int = 5,
-        whitener: torch.Tensor | None = None,
-        beta: float = 10.0,
-        num_min: int = 2,
         demos_in_loss: bool = False,
         actor_q_reduction: str = "min",
         demos_in_critic: bool = False,
@@ -115,13 +113,8 @@ class DRLRLoss(BootstrapSelectionMixin, SACLoss):
         self._pi_head = TanhGaussianHead.of(self.actor_network, self.tensor_keys.observation)
         self._init_selection(
             reference,
-            rule=rule,
+            Selection.of(selection, rule, default_rule="drlr"),
             demo_states=demo_states,
-            compare_batch_size=compare_batch_size,
-            k=k,
-            whitener=whitener,
-            beta=beta,
-            num_min=num_min,
             demos_in_loss=demos_in_loss,
             demos_in_critic=demos_in_critic,
             bc_weight=bc_weight,

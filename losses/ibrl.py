@@ -12,6 +12,7 @@ from torchrl.objectives import TD3Loss
 from torchrl.objectives.utils import distance_loss
 
 from drlr.losses.bootstrap import BootstrapSelectionMixin, SelectionKeys
+from drlr.selection import Selection
 
 ACTOR_Q_REDUCTIONS = ("first", "min", "mean")
 
@@ -27,7 +28,8 @@ class IBRLLoss(BootstrapSelectionMixin, TD3Loss):
         \quad a^* \in \{\mathrm{clip}(\pi_{\theta'}(s_{t+1}) + \epsilon), \mu(s_{t+1})\}
 
     with the RL candidate from the TARGET actor plus clipped smoothing noise (TD3) and a* chosen by
-    ``rule`` (:mod:`drlr.selection`): ``"ibrl"`` (per-sample argmax, IBRL), ``"ibrl_soft"``
+    the rule of ``selection`` (a :class:`~drlr.selection.Selection`, or ``rule="..."`` alone;
+    :mod:`drlr.selection`): ``"ibrl"`` (per-sample argmax, IBRL, the default), ``"ibrl_soft"``
     (Boltzmann, ``beta``), or ``"drlr"`` (the paper's Ours_TD3). Q' is the min over a random pair
     of the ``N`` target critics (RED-Q; IBRL uses N = 5) or over both twins; with the IBRL rules
     one random pair selects the action and a fresh pair evaluates it (IBRL's ``q_agent.py``).
@@ -78,13 +80,9 @@ class IBRLLoss(BootstrapSelectionMixin, TD3Loss):
         qvalue_network: TensorDictModuleBase | list[TensorDictModuleBase],
         reference: TensorDictModuleBase | None = None,
         *,
-        rule: str = "ibrl",
+        rule: str | None = None,
+        selection: Selection | None = None,
         demo_states: torch.Tensor | None = None,
-        compare_batch_size: int = 0,
-        k: int = 5,
-        whitener: torch.Tensor | None = None,
-        beta: float = 10.0,
-        num_min: int = 2,
         demos_in_loss: bool = True,
         actor_q_reduction: str = "min",
         demos_in_critic: bool = False,
@@ -99,13 +97,8 @@ class IBRLLoss(BootstrapSelectionMixin, TD3Loss):
         self.actor_q_reduction = actor_q_reduction
         self._init_selection(
             reference,
-            rule=rule,
+            Selection.of(selection, rule, default_rule="ibrl"),
             demo_states=demo_states,
-            compare_batch_size=compare_batch_size,
-            k=k,
-            whitener=whitener,
-            beta=beta,
-            num_min=num_min,
             demos_in_loss=demos_in_loss,
             demos_in_critic=demos_in_critic,
             bc_weight=bc_weight,

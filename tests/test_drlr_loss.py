@@ -11,6 +11,7 @@ from torchrl.objectives.sac import compute_rsample_log_prob
 from drlr import DrlrError
 from drlr.losses import DRLRLoss
 from drlr.modules.nets import NetConfig, make_sac_actor
+from drlr.selection import Selection
 
 GAMMA, ALPHA, MU = 0.9, 0.5, 0.25
 SPEC = Bounded(-torch.ones(1), torch.ones(1), (1,))
@@ -71,9 +72,9 @@ def nearest_hand(q_rl, q_mu, s1):
     [
         ("drlr", drlr_hand, {}),
         ("drlr_per_sample", per_sample_hand, {}),
-        ("drlr_nearest", nearest_hand, {"demo_states": DEMO_STATES, "k": 1}),
+        ("drlr_nearest", nearest_hand, {"demo_states": DEMO_STATES, "selection": Selection(k=1)}),
         ("ibrl", lambda q_rl, q_mu, s1: q_mu > q_rl, {}),
-        ("ibrl_soft", lambda q_rl, q_mu, s1: q_mu > q_rl, {"beta": 1e6}),
+        ("ibrl_soft", lambda q_rl, q_mu, s1: q_mu > q_rl, {"selection": Selection(beta=1e6)}),
         ("none", lambda q_rl, q_mu, s1: torch.zeros(6, dtype=torch.bool), {}),
     ],
 )

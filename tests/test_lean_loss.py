@@ -16,7 +16,7 @@ from torchrl.objectives.sac import compute_rsample_log_prob
 from drlr.losses import DRLRLoss
 from drlr.modules.nets import make_critic, make_deterministic_actor, make_sac_actor
 from drlr.modules.tanh_gaussian import TanhGaussianHead
-from drlr.selection import ActionSelector
+from drlr.selection import ActionSelector, Selection
 
 
 def _grads(module: nn.Module) -> torch.Tensor:
@@ -68,7 +68,7 @@ def test_selector_acts_as_through_the_policy_module():
         loss.qvalue_network,
         loss.target_qvalue_network_params,
         torch.randn(30, 5),
-        compare_batch_size=8,
+        selection=Selection(compare_batch_size=8),
         mode="rl",
     )
     td = TensorDict({"observation": torch.randn(4, 5)}, [4])

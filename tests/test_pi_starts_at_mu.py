@@ -42,9 +42,11 @@ def _mu(reference, obs):
 def test_the_first_pretraining_loss_is_the_hand_computed_objective(name):
     algo, demos, _, reference = _build(name, actor_net={"hidden": [16, 16]})  # no dropout
     obs, seed = demos.demos["observation"], 5
-    idx = torch.randint(obs.shape[0], (obs.shape[0],), generator=torch.Generator().manual_seed(seed))
+    idx = torch.randint(
+        obs.shape[0], (obs.shape[0],), generator=torch.Generator().manual_seed(seed)
+    )
     with torch.no_grad():
-        expected = (deterministic_action(algo.loss, obs[idx]) - _mu(reference, obs[idx]))
+        expected = deterministic_action(algo.loss, obs[idx]) - _mu(reference, obs[idx])
         expected = float(expected.pow(2).sum(-1).mean())
     settings = PretrainSettings(steps=1, target="reference", noise=0.0, batch_size=256)
     out = pretrain_actor(algo, demos.demos, reference, settings, seed)
@@ -106,7 +108,11 @@ def test_obs_norm_demo_feeds_pi_the_standardised_state(name):
     algo, demos, _, _ = _build(name, obs_norm="demo", actor_net={"hidden": [16, 16]})
     states = demos.states
     obs = torch.randn(5, OBS)
-    net = algo.loss.actor_network.module[0].module if name == "drlr" else algo.loss.actor_network.module
+    net = (
+        algo.loss.actor_network.module[0].module
+        if name == "drlr"
+        else algo.loss.actor_network.module
+    )
     norm, rest = net[0], net[1:]
     assert torch.allclose(norm.mean, states.mean(0)) and torch.allclose(norm.std, states.std(0))
     with torch.no_grad():
@@ -130,7 +136,9 @@ def test_obs_norm_needs_demos_and_a_known_choice():
 def test_the_critic_warms_up_alone_then_the_actor_moves(tmp_path):
     algo, demos, cfg, _ = _build("drlr", critic_warmup_steps=3)
     online = make_online_replay(100, alpha=0.0, beta=0.4, scratch_dir=tmp_path / "mm")
-    online.extend(as_transitions(TensorDict(random_transitions(60, False).exclude("is_demo"), [60])))
+    online.extend(
+        as_transitions(TensorDict(random_transitions(60, False).exclude("is_demo"), [60]))
+    )
     sampler = MixedSampler(online, demos, cfg["batch_size"], cfg["demo_batch_size"])
     stepper = AlgorithmStepper(algo, sampler, cfg.get("grad_clip"), False)
     critic = lambda: torch.cat([p.detach().reshape(-1) for p in algo.optimizers["critic"].params])  # noqa: E731

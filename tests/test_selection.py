@@ -18,6 +18,7 @@ from drlr.losses import DRLRLoss
 from drlr.modules.nets import NetConfig, make_sac_actor
 from drlr.selection import (
     ActionSelector,
+    Selection,
     masked_mean,
     min_over_heads,
     nearest_demo_states,
@@ -120,7 +121,7 @@ def make_loss(w_act=(1.0, 2.0)):
     return DRLRLoss(make_sac_actor(2, spec), critics, const_policy(0.0), rule="none")
 
 
-def selector(rule, rl=1.0, ref=2.0, demo=None, loss=None, **kw):
+def selector(rule, rl=1.0, ref=2.0, demo=None, loss=None, mode="hybrid", **kw):
     loss = loss or make_loss()
     demo = torch.zeros(4, 2) if demo is None else demo
     return ActionSelector(
@@ -129,8 +130,8 @@ def selector(rule, rl=1.0, ref=2.0, demo=None, loss=None, **kw):
         loss.qvalue_network,
         loss.target_qvalue_network_params,
         demo,
-        rule=rule,
-        **kw,
+        selection=Selection(rule=rule, **kw),
+        mode=mode,
     )
 
 
@@ -292,3 +293,22 @@ def test_cached_demo_value_follows_the_target_critic_after_a_refresh():
     refresh_selector(sel)
     assert float(sel(obs.clone())["q_ref"]) == -1.0
     assert "demo_value" not in sel.state_dict()  # derived from the weights, not saved
+
+
+def test_selection_reads_the_algo_config_and_keeps_its_defaults_in_one_place():
+    sel = Selection.from_config({"rule": "ibrl_soft", "beta": 3.0, "k": None})
+    assert (sel.rule, sel.beta, sel.k, sel.compare_batch_size, sel.num_min) == (
+        "ibrl_soft",
+        3.0,
+        5,
+        128,
+        2,
+    )
+    assert Selection.of(None, None, default_rule="ibrl").rule == "ibrl"
+    assert Selection.of(sel, "drlr", default_rule="ibrl").replace(k=2).k == 2
+    assert Selection.of(sel, "drlr", default_rule="ibrl").beta == 3.0
+    # the losses and the selector hold the selection they were given
+    loss = make_loss()
+    assert loss.selection.rule == "none" and loss.k == 5
+    chosen = selector("drlr_nearest", k=2)
+    assert (chosen.rule, chosen.k, chosen.selection.k) == ("drlr_nearest", 2, 2)

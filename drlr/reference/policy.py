@@ -30,8 +30,8 @@ from drlr import DrlrError
 from drlr.files.output_files import atomic_output
 from drlr.losses.factory import net_config
 from drlr.modules.nets import ScaledTanh, make_critic, make_deterministic_actor
-from drlr.modules.standardize import Standardize
 from drlr.modules.stacked_members import StackedMembers
+from drlr.modules.standardize import Standardize
 
 KINDS = ("bc", "td3bc")
 FORMAT = "drlr-reference-v1"

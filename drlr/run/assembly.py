@@ -1,9 +1,14 @@
 """Assembly helpers a run, ``drlr eval``, ``drlr export``, ``drlr bench`` and ``drlr ref train`` share: seeding,
-the run's demos and their prefill of the replay, the reference policy (loaded or trained), the algorithm."""
+the run's demos and their prefill of the replay, the reference policy (loaded or trained), the algorithm.
+
+:func:`build_agent` is the one build order of a trained or training agent (the reference policy,
+then the algorithm around it): :class:`drlr.run.training.TrainingRun` and
+:func:`drlr.run.inference.load_agent` (``drlr eval``, ``drlr export``) both call it."""
 
 from __future__ import annotations
 
 import random
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -98,7 +103,9 @@ def load_run_demos(cfg: DictConfig, obs_dim: int, action_shape: Any):
         return None
     layout = observation_layout(plain(cfg.env))  # how Dict demos are flattened, as the env
     clip = bool(cfg.demos.get("clip_actions", False))
-    return load_demos(resolve_demo_path(cfg), (obs_dim,), action_shape, layout, clip)
+    keys = cfg.demos.get("lerobot_state_keys")  # a LeRobot dataset's observation features
+    path = resolve_demo_path(cfg)
+    return load_demos(path, (obs_dim,), action_shape, layout, clip, lerobot_state_keys=keys)
 
 
 def run_reference(
@@ -138,3 +145,20 @@ def build_algorithm(cfg: DictConfig, obs_dim: int, action_spec, demos, reference
         reference=reference,
     )
     return make_algorithm(plain(cfg.algo), obs_dim, action_spec, ctx)
+
+
+@dataclass
+class Agent:
+    """What :func:`build_agent` builds: the reference policy (None without one) and the algorithm."""
+
+    reference: Any
+    algorithm: Algorithm
+
+
+def build_agent(
+    cfg: DictConfig, run_dir: Path, obs_dim: int, action_spec, demos, train_missing: bool = True
+) -> Agent:
+    """The reference policy of the run (:func:`run_reference`: loaded, else trained and saved in
+    ``run_dir`` when ``train_missing``), then the algorithm built around it and the demos."""
+    reference = run_reference(cfg, run_dir, demos, obs_dim, action_spec, train_missing)
+    return Agent(reference, build_algorithm(cfg, obs_dim, action_spec, demos, reference))

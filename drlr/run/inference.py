@@ -12,7 +12,7 @@ from drlr.config.compose import plain
 from drlr.envs import make_env
 from drlr.files.safe_io import require_code_allowed
 from drlr.losses import Algorithm
-from drlr.run.assembly import build_algorithm, load_run_demos, run_reference, seed_everything
+from drlr.run.assembly import build_agent, load_run_demos, seed_everything
 from drlr.run.checkpoint import latest_checkpoint, load_state
 from drlr.run.evaluation import evaluate_policies
 from drlr.selection import refresh_selector
@@ -39,8 +39,7 @@ def load_agent(
     obs_dim, action_spec = env.observation_spec["observation"].shape[-1], env.action_spec_unbatched
     env.close()
     demos = load_run_demos(cfg, obs_dim, action_spec)
-    reference = run_reference(cfg, run_dir, demos, obs_dim, action_spec, train_missing=False)
-    algorithm = build_algorithm(cfg, obs_dim, action_spec, demos, reference)
+    algorithm = build_agent(cfg, run_dir, obs_dim, action_spec, demos, train_missing=False).algorithm
     algorithm.loss.load_state_dict(state["loss"])
     algorithm.exploration_policy.load_state_dict(state["policy"])
     refresh_selector(algorithm.exploration_policy)  # the cached demo-side value of the new weights

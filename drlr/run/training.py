@@ -34,16 +34,15 @@ from drlr.data import (
 )
 from drlr.data.reference_actions import StoreReferenceActions, holds_reference_actions
 from drlr.envs import EnvFactory, make_env
+from drlr.run.actor_pretrain import log_pretrained_at_start, pretrain_at_start
 from drlr.run.assembly import (
     DEFAULT_REPLAY_CAPACITY,
-    build_algorithm,
+    build_agent,
     load_run_demos,
     prefill_replay,
     random_frames,
-    run_reference,
     seed_everything,
 )
-from drlr.run.actor_pretrain import log_pretrained_at_start, pretrain_at_start
 from drlr.run.checkpoint import (
     latest_checkpoint,
     load_state,
@@ -128,12 +127,10 @@ class TrainingRun:
 
     def _build(self, resume: str | Path | None) -> None:
         cfg = self.cfg
-        self.reference = run_reference(  # a resumed run keeps the reference it started with
-            cfg, self.run_dir, self.demos, self.obs_dim, self.action_spec, resume is None
+        agent = build_agent(  # a resumed run keeps the reference it started with
+            cfg, self.run_dir, self.obs_dim, self.action_spec, self.demos, resume is None
         )
-        self.algorithm = build_algorithm(
-            cfg, self.obs_dim, self.action_spec, self.demos, self.reference
-        )
+        self.reference, self.algorithm = agent.reference, agent.algorithm
         pretrained = (  # pi starts at mu (algo.pretrain_steps); a resumed run restores its weights
             {} if resume else pretrain_at_start(cfg, self.algorithm, self.demos, self.reference)
         )

@@ -38,6 +38,7 @@ from drlr.selection.selector import (
     refresh_selector,
     selector_values,
 )
+from drlr.selection.settings import Selection
 
 __all__ = [
     "ActionSelector",
@@ -51,6 +52,7 @@ __all__ = [
     "Rule",
     "SIDES",
     "STATE",
+    "Selection",
     "get_rule",
     "register_rule",
     "rule_names",

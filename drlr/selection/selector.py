@@ -21,6 +21,7 @@ from drlr.selection.rules import (
     random_heads,
     select_reference,
 )
+from drlr.selection.settings import Selection
 
 EVAL_MODES = ("rl", "hybrid")
 
@@ -92,8 +93,9 @@ class ActionSelector(TensorDictModuleBase):
     Per call (one environment step of every env in the batch) it proposes pi(s) (sampled under
     random exploration, the mean otherwise) and mu(s), scores them with the LOSS's target critic
     parameters (``loss.target_qvalue_network_params``; TorchRL re-creates ensemble parameters inside
-    the loss, so the critic module passed to the loss must not be used), applies ``rule`` and
-    writes:
+    the loss, so the critic module passed to the loss must not be used), applies the rule of
+    ``selection`` (a :class:`~drlr.selection.Selection`; ``rule="..."`` alone is a shortcut,
+    default ``"drlr"``) and writes:
 
     - ``action``: the chosen action;
     - ``ref_selected`` ``[..., 1]`` bool: the reference policy acted;
@@ -116,17 +118,15 @@ class ActionSelector(TensorDictModuleBase):
         critic_params: TensorDictBase,
         demo_states: torch.Tensor | None = None,
         *,
-        rule: str = "drlr",
-        compare_batch_size: int = 128,
-        k: int = 5,
-        whitener: torch.Tensor | None = None,
-        beta: float = 10.0,
-        num_min: int = 2,
+        rule: str | None = None,
+        selection: Selection | None = None,
         mode: str = "hybrid",
         action_key: str = "action",
         observation_key: str = "observation",
     ) -> None:
         super().__init__()
+        selection = Selection.of(selection, rule, default_rule="drlr")
+        rule = selection.rule
         side = get_rule(rule).side
         if mode not in EVAL_MODES:
             raise DrlrError(f"unknown selector mode {mode!r}: choose one of {list(EVAL_MODES)}")
@@ -136,16 +136,13 @@ class ActionSelector(TensorDictModuleBase):
             )
         self.rl_policy, self.reference, self.critic = rl_policy, reference, critic
         self.critic_params = critic_params
-        self.rule, self.side, self.mode = rule, side, mode
-        self.compare_batch_size, self.k, self.beta, self.num_min = (
-            compare_batch_size,
-            k,
-            beta,
-            num_min,
-        )
+        self.selection, self.rule, self.side, self.mode = selection, rule, side, mode
+        self.compare_batch_size, self.k = selection.compare_batch_size, selection.k
+        self.beta, self.num_min = selection.beta, selection.num_min
         self.action_key, self.observation_key = action_key, observation_key
         demo = demo_states if demo_states is not None else torch.zeros(0, 0)
         self.register_buffer("demo_states", demo.detach().clone())
+        whitener = selection.whitener
         self.register_buffer("whitener", None if whitener is None else whitener.detach().clone())
         # mean Q'(s'_j, mu(s'_j)) over a demo batch, refreshed once per update round (NaN: not yet);
         # not in the state dict (derived from the weights), but shipped to workers with them
