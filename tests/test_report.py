@@ -284,3 +284,25 @@ def test_a_cell_counts_once_across_an_export_and_the_sweep_that_ran_it_later(
     assert (
         len(err) == 1 and "two complete runs of bucket_loading (sparse) / drlr / seed 10" in err[0]
     )
+
+
+def test_deployed_table_reads_the_last_three_evaluations_and_the_reference(tmp_path):
+    from drlr.report.deployed import deployed_table, first_at_reference, holds, wall_seconds_at
+
+    # seed 10 reaches 0.8 at 2,000 frames and keeps it; seed 11 reaches it early and loses it
+    make_run(tmp_path, "a", "drlr", 10, 10.0, [0.2, 0.8, 1.0, 0.8], fps=20.0)
+    make_run(tmp_path, "b", "drlr", 11, 10.0, [1.0, 0.0, 0.0, 0.2], fps=40.0)
+    for name, ref in (("a", 0.9), ("b", 0.9)):
+        path = tmp_path / name / "metrics" / "scalars" / "ref" / "success.csv"
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(f"0,{ref}\n")
+    runs = sorted(load_runs([tmp_path])[0], key=lambda r: r.seed)
+    assert [holds(r, 0.8) for r in runs] == [True, False]
+    assert first_at_reference(runs[0]) == 3000 and first_at_reference(runs[1]) == 1000
+    assert wall_seconds_at(runs[0], 2000) == pytest.approx(2000 / 20.0)
+    assert wall_seconds_at(runs[0], 4500) is None
+    table = deployed_table({"bucket": {"drlr": runs}}, 0.8)
+    row = table[2]
+    assert "| 1 of 2 |" in row and "| 0.40, 0.50, 0.50 |" in row
+    assert "10: last [0.8, 1.0, 0.8]; >= 0.8 at 2,000 (2 min); >= ref at 3,000" in row
+    assert "11: last [0.0, 0.0, 0.2]; >= 0.8 at 1,000 (0 min); >= ref at 1,000" in row

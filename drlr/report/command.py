@@ -25,6 +25,7 @@ import numpy as np
 
 from drlr import DrlrError
 from drlr.files.paths import safe_name
+from drlr.report.deployed import deployed_table
 from drlr.report.figures import diagnostics, learning_curves, sample_efficiency, short_names
 from drlr.report.runs import Pending, Run, export_run, load_runs, write_pending
 from drlr.report.stats import Estimate, estimate, first_reaching, probability_of_improvement
@@ -293,6 +294,10 @@ def write_report(
         "## Sample efficiency",
         "",
         *efficiency_table(groups, threshold),
+        "",
+        "## The deployed policy: does pi alone reach the task and keep it?",
+        "",
+        *deployed_table(groups, threshold),
         "",
         "## Hybrid minus RL policy (what the deployed policy still lacks)",
         "",
