@@ -18,9 +18,10 @@ progress: true              # tqdm bar on a terminal; elsewhere a plain line eve
 threads: 1                  # torch intra-op threads of the learner (1: fastest for small MLPs on a busy CPU)
 
 demos:
-  path: null                # Minari dataset folder or .npz; null = the task's shipped demos, if any
+  path: null                # Minari or LeRobot dataset folder, or .npz; null = the task's shipped demos, if any
   prefill_replay: null      # demo transitions copied into the online replay: all, N (the first N) or 0; null = the algo's
   clip_actions: false       # clip demo actions into the env's action box; false = a demo action outside it is an error
+  lerobot_state_keys: null  # a LeRobot dataset's features concatenated into the observation, e.g. [observation.state,observation.environment_state]; null = [observation.state]
 
 reference:
   checkpoint: null          # reference policy file (drlr ref train); null = train one at start

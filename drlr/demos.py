@@ -3,7 +3,8 @@
 ``record_demos`` runs the task's scripted expert (:data:`drlr.envs.PROJECT_EXPERTS`), or a user's
 policy function named ``expert=module:callable`` (:mod:`drlr.envs.callable_expert`), in a
 ``Collector``, cuts the collected frames into complete episodes (per sub-env, at ``done``) and
-writes the first ``n`` of them with :func:`drlr.data.write_minari`.
+writes the first ``n`` of them with :func:`drlr.data.write_minari` (``fmt="lerobot"``: a LeRobot
+dataset, :func:`drlr.data.lerobot_io.write_lerobot`).
 """
 
 from __future__ import annotations
@@ -111,9 +112,11 @@ def record_demos(
     seed: int = 0,
     max_frames: int = 200_000,
     expert: str | None = None,
+    fmt: str = "minari",
     **expert_kwargs: Any,
 ) -> tuple[Path, list[TensorDictBase]]:
-    """Record ``n`` expert episodes of ``env_cfg`` into a Minari dataset at ``out``.
+    """Record ``n`` expert episodes of ``env_cfg`` into a Minari (``fmt="lerobot"``: LeRobot)
+    dataset at ``out``.
 
     ``expert``: a user's policy function ``module:callable`` instead of the task's scripted expert.
     The dataset's metadata names the observation layout (``obs_keys``) of a Dict-observation env.
@@ -138,6 +141,14 @@ def record_demos(
     layout = observation_layout(env_cfg)
     if layout is not None:
         metadata["obs_keys"] = [name for name, _ in layout]
+    dataset_id = f"drlr/{env_cfg['name']}/{quality}-v0"
+    if fmt == "lerobot":
+        from drlr.data.lerobot_io import write_lerobot
+
+        path = write_lerobot(
+            out, episodes, dataset_id, metadata={"dataset_id": dataset_id, **metadata}
+        )
+        return path, [ep.select(*EPISODE_KEYS) for ep in episodes]
     episodes = [ep.select(*EPISODE_KEYS) for ep in episodes]
-    path = write_minari(out, episodes, f"drlr/{env_cfg['name']}/{quality}-v0", low, high, metadata)
+    path = write_minari(out, episodes, dataset_id, low, high, metadata)
     return path, episodes

@@ -7,7 +7,8 @@
     drlr eval checkpoint=<run dir> [episodes=N video=true policy=rl|hybrid seed=N allow_code=false
                                     reference.checkpoint=<file>]
     drlr convert checkpoint=<run dir you trust>  rewrite an older run's checkpoints in the safe form
-    drlr demos record env=<task> n=10 [out=<dir> noise=0.1 quality=expert seed=0 env.<key>=...]
+    drlr demos record env=<task> n=10 [out=<dir> noise=0.1 quality=expert seed=0 format=minari|lerobot
+                      env.<key>=...]
     drlr expert env=<task> [episodes=50 noise=0 seed=0 video=<file.mp4> env.<key>=...]
     drlr ref train env=<task> demos=<dataset> [ref=bc|td3bc out=<file> seed=0]
     drlr report <sweep or run dirs>... [out=<dir> threshold=0.8 export=false]
@@ -46,7 +47,13 @@ def _option_types() -> dict[str, dict[str, Any]]:
             "seed": s.Int(0, 2**31 - 1, nullable=True),
             "allow_code": s.Bool(),
         },
-        "demos record": {"n": s.Int(1), "noise": s.Float(0), "seed": seed, "max_frames": s.Int(1)},
+        "demos record": {
+            "n": s.Int(1),
+            "noise": s.Float(0),
+            "seed": seed,
+            "max_frames": s.Int(1),
+            "format": s.Choice("minari", "lerobot"),
+        },
         "expert": {"episodes": s.Int(1), "noise": s.Float(0), "seed": seed},
         "ref train": {"seed": seed, "clip_actions": s.Bool()},
     }
@@ -195,6 +202,7 @@ def cmd_demos(args: Sequence[str]) -> int:
         "seed": 0,
         "max_frames": 200_000,
         "expert": None,  # module:callable, a policy function (docs/envs/gym.md)
+        "format": "minari",  # or lerobot: a LeRobot v3.0 dataset (README, Demonstrations)
     }
     opts, env_overrides = parse_pairs(args[1:], allowed, "demos record")
     _check_options("demos record", opts)
@@ -213,6 +221,7 @@ def cmd_demos(args: Sequence[str]) -> int:
         int(opts["seed"]),
         int(opts["max_frames"]),
         expert=opts["expert"],
+        fmt=opts["format"],
         **expert_kwargs,
     )
     returns = [float(ep["next", "reward"].sum()) for ep in episodes]

@@ -132,14 +132,14 @@ def IntList(lo: int = 1, allow_empty: bool = True) -> Any:  # noqa: N802
     return checked(check, f"a list of integers >= {lo}", False)
 
 
-def StrList(options: Sequence[str] | None = None) -> Any:  # noqa: N802
+def StrList(options: Sequence[str] | None = None, nullable: bool = False) -> Any:  # noqa: N802
     def check(v: Any) -> bool:
         if not isinstance(v, list | tuple) or not all(isinstance(x, str) for x in v):
             return False
         return options is None or all(x in options for x in v)
 
     text = "a list of strings" + (f" among {', '.join(options)}" if options else "")
-    return checked(check, text, False)
+    return checked(check, text, nullable)
 
 
 def _is_activation(name: Any) -> bool:
@@ -195,6 +195,7 @@ class DemosConfig(_Group):
     path: Str(nullable=True) = None
     prefill_replay: PrefillOrAlgo = None
     clip_actions: Bool() = None
+    lerobot_state_keys: StrList(nullable=True) = None
 
 
 class ReferenceConfig(_Group):

@@ -2,7 +2,8 @@
 
 Demo datasets are Minari datasets on local disk (``<dir>/data/main_data.hdf5`` +
   ``metadata.json``; no download), written by :func:`write_minari` and read by :func:`read_minari`.
-  Flat ``.npz`` files import through :func:`read_npz`. Every dataset is checked against the env's
+  Flat ``.npz`` files import through :func:`read_npz`, LeRobot dataset folders (``meta/info.json``
+  + parquet frames) through :func:`drlr.data.lerobot_io.read_lerobot`. Every dataset is checked against the env's
   specs by :func:`validate_demos` (shapes, dtypes, finiteness, the row count of every field,
   episode boundaries, actions inside the env's action box), with an error naming the file, the
   field, the first bad row and what is expected. Actions outside the box are refused unless the
@@ -434,13 +435,16 @@ def load_demos(
     obs_layout: Layout | None = None,
     clip_actions: bool = False,
     clip_hint: str = "demos.clip_actions=true",
+    lerobot_state_keys: Sequence[str] | None = None,
 ) -> TensorDict:
-    """Read and validate a demo dataset: a Minari dataset folder or an ``.npz`` file.
+    """Read and validate a demo dataset: a Minari or LeRobot dataset folder or an ``.npz`` file.
 
     ``action_shape``: the env's action spec (a bounded spec also bounds the demo actions:
     :func:`check_action_bounds`, with ``clip_actions`` to clip instead of refusing) or a shape.
     ``obs_layout``: how the env flattens its Dict observation (:func:`drlr.envs.observation_layout`;
     None for a flat one): Dict demos are flattened by it, named flat layouts checked against it.
+    ``lerobot_state_keys``: a LeRobot dataset's features that make up the observation
+    (:func:`drlr.data.lerobot_io.read_lerobot`; default ``observation.state``).
     """
     box = action_box(action_shape)
     action_shape = tuple(getattr(action_shape, "shape", action_shape))
@@ -449,7 +453,15 @@ def load_demos(
         raise DrlrError(
             f"{path}: no such demo dataset; record one with `drlr demos record` or fix demos.path"
         )
-    demos = read_npz(p, obs_layout) if p.suffix == ".npz" else read_minari(p, obs_layout)
+    from drlr.data.lerobot_io import is_lerobot, read_lerobot  # it imports this module
+
+    if p.suffix == ".npz":
+        demos = read_npz(p, obs_layout)
+    elif is_lerobot(p):
+        obs_dim = int(np.prod(obs_shape))
+        demos = read_lerobot(path, obs_layout, lerobot_state_keys, obs_dim)
+    else:
+        demos = read_minari(p, obs_layout)
     demos = validate_demos(demos, obs_shape, action_shape, str(path))
     if box is not None and box[0].shape == (int(np.prod(action_shape)),):
         demos = check_action_bounds(demos, box, str(path), clip_actions, clip_hint)
