@@ -182,19 +182,29 @@ def _copy(d: Path) -> Path:
     return Path(shutil.copytree(FIXTURE, d / "ds"))
 
 
-def _edit_data(d: Path, edit) -> Path:
-    ds = _copy(d)
-    f = ds / "data" / "chunk-000" / "file-000.parquet"
-    pq.write_table(edit(pq.read_table(f)), f)
-    return ds
+def _data(edit):
+    """A copy of the fixture whose data file is ``edit(table)``."""
+
+    def build(d: Path) -> Path:
+        ds = _copy(d)
+        f = ds / "data" / "chunk-000" / "file-000.parquet"
+        pq.write_table(edit(pq.read_table(f)), f)
+        return ds
+
+    return build
 
 
-def _edit_info(d: Path, edit) -> Path:
-    ds = _copy(d)
-    info = json.loads((ds / "meta" / "info.json").read_text())
-    edit(info)
-    (ds / "meta" / "info.json").write_text(json.dumps(info))
-    return ds
+def _drop_feature(name: str):
+    """A copy of the fixture whose meta/info.json lacks the feature ``name``."""
+
+    def build(d: Path) -> Path:
+        ds = _copy(d)
+        info = json.loads((ds / "meta" / "info.json").read_text())
+        info["features"].pop(name)
+        (ds / "meta" / "info.json").write_text(json.dumps(info))
+        return ds
+
+    return build
 
 
 def _no_info(d: Path) -> Path:
@@ -203,107 +213,94 @@ def _no_info(d: Path) -> Path:
     return ds
 
 
-def _set(table, name: str, values) -> object:
-    i = table.schema.get_field_index(name)
-    return table.set_column(i, name, pa.array(values, type=table.schema.field(i).type))
-
-
-def _nan_state(table):
-    state = table.column("observation.state").to_pylist()
-    state[15][1] = float("nan")
-    return _set(table, "observation.state", state)
-
-
-def _early_done(table):
-    done = table.column("next.done").to_pylist()
-    done[4] = True
-    return _set(table, "next.done", done)
-
-
-def _action_out_of_box(table):
-    action = table.column("action").to_pylist()
-    action[3] = 7.5
-    return _set(table, "action", action)
-
-
-def _drop_frame_5(table):
-    return table.take([i for i in range(table.num_rows) if i != 5])
-
-
 def _junk(d: Path) -> Path:
     ds = _copy(d)
     (ds / "data" / "chunk-000" / "file-000.parquet").write_bytes(b"not parquet")
     return ds
 
 
-def _drop_feature(name: str):
-    return lambda d: _edit_info(d, lambda info: info["features"].pop(name))
+def _set(column: str, row: int, value, entry: int | None = None):
+    """An edit of the data table: ``column[row]`` (its ``entry`` for a vector) becomes ``value``."""
+
+    def edit(table):
+        values = table.column(column).to_pylist()
+        if entry is None:
+            values[row] = value
+        else:
+            values[row][entry] = value
+        i = table.schema.get_field_index(column)
+        return table.set_column(i, column, pa.array(values, type=table.schema.field(i).type))
+
+    return edit
+
+
+def _drop_frame_5(table):
+    return table.take([i for i in range(table.num_rows) if i != 5])
+
+
+def _c(name: str, dataset, *needles: str, keys: str | None = None):
+    """A case: ``dataset(tmp_path)`` is the folder demos.path names; ``keys`` the state keys."""
+    return pytest.param(dataset, keys, needles, id=name)
 
 
 BAD = [
-    pytest.param(lambda d: [f"demos.path={_no_info(d)}"], ("no meta/info.json",), id="no_info"),
-    pytest.param(
-        lambda d: [f"demos.path={_edit_data(d, lambda t: t.drop_columns(['action']))}"],
-        ("file-000.parquet has no column 'action'",),
-        id="no_action_column",
+    _c("no_info", _no_info, "no meta/info.json"),
+    _c(
+        "no_action_column",
+        _data(lambda t: t.drop_columns(["action"])),
+        "file-000.parquet has no column 'action'",
     ),
-    pytest.param(
-        lambda d: [f"demos.path={_drop_feature('action')(d)}"],
-        ("no 'action' feature",),
-        id="no_action_feature",
+    _c("no_action_feature", _drop_feature("action"), "no 'action' feature"),
+    _c("no_reward_feature", _drop_feature("next.reward"), "no 'next.reward' feature", "rewards"),
+    _c(
+        "state_size",
+        lambda d: FIXTURE,
+        "has 4 values per frame, the env's has 3",
+        "demos.lerobot_state_keys",
+        keys="[observation.state,action]",
     ),
-    pytest.param(
-        lambda d: [f"demos.path={_drop_feature('next.reward')(d)}"],
-        ("no 'next.reward' feature", "rewards"),
-        id="no_reward_feature",
+    _c(
+        "unknown_state_key",
+        lambda d: FIXTURE,
+        "no 'observation.environment_state' feature",
+        "observation.state",
+        keys="[observation.environment_state]",
     ),
-    pytest.param(
-        lambda d: [f"demos.path={FIXTURE}", "demos.lerobot_state_keys=[observation.state,action]"],
-        ("has 4 values per frame, the env's has 3", "demos.lerobot_state_keys"),
-        id="state_size",
+    _c(
+        "nan_state",
+        _data(_set("observation.state", 15, float("nan"), entry=1)),
+        "'observation.state' holds NaN or inf",
+        "episode 1, frame 3",
     ),
-    pytest.param(
-        lambda d: [
-            f"demos.path={FIXTURE}",
-            "demos.lerobot_state_keys=[observation.environment_state]",
-        ],
-        ("no 'observation.environment_state' feature", "observation.state"),
-        id="unknown_state_key",
+    _c(
+        "done_mid_episode",
+        _data(_set("next.done", 4, True)),
+        "'next.done' ends episode 0 at frame 4",
+        "split it into episodes",
     ),
-    pytest.param(
-        lambda d: [f"demos.path={_edit_data(d, _nan_state)}"],
-        ("'observation.state' holds NaN or inf", "episode 1, frame 3"),
-        id="nan_state",
+    _c("frames_missing", _data(_drop_frame_5), "jumps from frame_index 4 to 6"),
+    _c(
+        "action_out_of_box",
+        _data(_set("action", 3, 7.5)),
+        "episode 0, step 3",
+        "outside the env's action box",
+        "demos.clip_actions=true",
     ),
-    pytest.param(
-        lambda d: [f"demos.path={_edit_data(d, _early_done)}"],
-        ("'next.done' ends episode 0 at frame 4", "split it into episodes"),
-        id="done_mid_episode",
-    ),
-    pytest.param(
-        lambda d: [f"demos.path={_edit_data(d, _drop_frame_5)}"],
-        ("jumps from frame_index 4 to 6",),
-        id="frames_missing",
-    ),
-    pytest.param(
-        lambda d: [f"demos.path={_edit_data(d, _action_out_of_box)}"],
-        ("episode 0, step 3", "outside the env's action box", "demos.clip_actions=true"),
-        id="action_out_of_box",
-    ),
-    pytest.param(
-        lambda d: [f"demos.path={_junk(d)}"],
-        ("cannot read data/chunk-000/file-000.parquet",),
-        id="damaged_parquet",
-    ),
+    _c("damaged_parquet", _junk, "cannot read data/chunk-000/file-000.parquet"),
 ]
 
 
-@pytest.mark.parametrize("args, needles", BAD)
-def test_bad_lerobot_input_is_one_line_exit_2(tmp_path, capsys, monkeypatch, args, needles):
+@pytest.mark.parametrize("dataset, keys, needles", BAD)
+def test_bad_lerobot_input_is_one_line_exit_2(
+    tmp_path, capsys, monkeypatch, dataset, keys, needles
+):
     monkeypatch.chdir(tmp_path)
-    argv = ["train", *PENDULUM, *args(tmp_path), f"run_dir={tmp_path / 'run'}"]
+    args = [
+        f"demos.path={dataset(tmp_path)}",
+        *([f"demos.lerobot_state_keys={keys}"] if keys else []),
+    ]
     capsys.readouterr()
-    rc = main(argv)
+    rc = main(["train", *PENDULUM, *args, f"run_dir={tmp_path / 'run'}"])
     err = [ln for ln in capsys.readouterr().err.splitlines() if ln.strip()]
     assert rc == 2 and len(err) == 1, (rc, err)
     assert err[0].startswith("drlr train: error: ") and "Traceback" not in err[0]
