@@ -38,6 +38,7 @@ from drlr import DrlrError
 from drlr.data.demo_io import _flags, _numeric, check_layout
 from drlr.data.obs_layout import Layout
 from drlr.data.transitions import transitions
+from drlr.files.safe_io import read_json_object
 
 STATE_KEYS = ("observation.state",)
 CODEBASE_VERSION = "v3.0"
@@ -75,13 +76,8 @@ def _info(root: Path, source: str) -> dict[str, Any]:
             f"{source}: no meta/info.json, so this is not a LeRobot dataset folder (expected "
             "meta/info.json and data/**/*.parquet): pass the dataset's root folder"
         )
-    try:
-        info = json.loads(path.read_text())
-    except (OSError, ValueError) as exc:
-        raise DrlrError(
-            f"{path}: not readable as JSON ({type(exc).__name__}); restore it from a copy of the dataset"
-        ) from exc
-    if not isinstance(info, dict) or not isinstance(info.get("features"), dict):
+    info = read_json_object(path, "the dataset's info", "restore it from a copy of the dataset")
+    if not isinstance(info.get("features"), dict):
         raise DrlrError(f"{path}: expected a JSON object with a 'features' mapping")
     version = str(info.get("codebase_version", ""))
     if not version.startswith(("v2.", "v3.")):

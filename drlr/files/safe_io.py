@@ -84,6 +84,20 @@ def is_safe_pt(path: str | os.PathLike) -> bool:
     return True
 
 
+def read_json_object(path: Path, what: str, fix: str) -> dict[str, Any]:
+    """The JSON object in ``path``; one :class:`~drlr.DrlrError` line (``what`` it is, ``fix``)
+    when the file cannot be read, is not JSON or holds another JSON value."""
+    try:
+        value = json.loads(path.read_text())
+    except (OSError, ValueError) as exc:
+        raise DrlrError(f"{path}: cannot read {what} ({type(exc).__name__}): {fix}") from exc
+    if not isinstance(value, dict):
+        raise DrlrError(
+            f"{path}: {what} is a JSON {type(value).__name__}, expected an object: {fix}"
+        )
+    return value
+
+
 def check_minari_metadata(data_dir: str | os.PathLike) -> None:
     """Refuse a Minari dataset that Minari could only open by building the env it names.
 
@@ -93,16 +107,7 @@ def check_minari_metadata(data_dir: str | os.PathLike) -> None:
     """
     path = Path(data_dir) / "metadata.json"
     fix = "restore the file from a copy of the dataset or re-record it with `drlr demos record`"
-    try:
-        meta = json.loads(path.read_text())
-    except (OSError, ValueError) as exc:
-        raise DrlrError(
-            f"{path}: cannot read the dataset's metadata ({type(exc).__name__}): {fix}"
-        ) from exc
-    if not isinstance(meta, dict):
-        raise DrlrError(
-            f"{path}: the dataset's metadata is a JSON {type(meta).__name__}, expected an object: {fix}"
-        )
+    meta = read_json_object(path, "the dataset's metadata", fix)
     missing = [k for k in ("observation_space", "action_space") if not isinstance(meta.get(k), str)]
     if missing:
         raise DrlrError(
