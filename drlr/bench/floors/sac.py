@@ -18,9 +18,11 @@ net) in drlr's ``AlgorithmStepper``:
 
 Run by ``drlr bench``; by hand::
 
-    python -m drlr.bench.floors.sac --env-json '{"name": "HalfCheetah-v5"}' \
-        --algo-json "$(python -c 'import json; from drlr.config import compose, plain; print(json.dumps(plain(compose(["algo=sac"]).algo)))')"
+    python -m drlr.bench.floors.sac --env-json '{"name": "HalfCheetah-v5"}' --algo-json "$(python -c \
+        'import json; from drlr.config import compose, plain; print(json.dumps(plain(compose(["algo=sac",
+        "algo.alpha_init=1.0", "algo.fixed_alpha=false"]).algo)))')"
 
+(the temperature given: the bench resolves the config's null from the env's ``task_defaults``);
 prints ``BENCH_RESULT {json}`` (env steps/s, CPU ms per step, per-part ms per step).
 """
 
