@@ -15,10 +15,10 @@ A transition is a TED-layout TensorDict: ``observation``, ``action``, ``is_demo`
 ``("next", observation | reward | done | terminated | truncated)``.
 """
 
+from drlr.data.demo_checks import check_layout
 from drlr.data.demo_io import (
     action_box,
     check_action_bounds,
-    check_layout,
     load_demos,
     read_minari,
     read_npz,

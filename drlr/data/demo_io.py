@@ -25,7 +25,9 @@ import torch
 from tensordict import TensorDict, TensorDictBase
 
 from drlr import DrlrError
-from drlr.data.obs_layout import Layout, describe, flatten_arrays, layout_names
+from drlr.data.demo_checks import check_flags, check_layout, numeric_array
+from drlr.data.lerobot_io import is_lerobot, read_lerobot
+from drlr.data.obs_layout import Layout, describe, flatten_arrays
 from drlr.data.transitions import transitions
 from drlr.files.safe_io import check_minari_metadata
 
@@ -40,29 +42,6 @@ def _where(demos: TensorDictBase | None, i: int) -> str:
     if "episode" in keys and "step" in keys:
         return f"row {i} (episode {int(demos['episode'][i])}, step {int(demos['step'][i])})"
     return f"row {i}"
-
-
-def _numeric(source: str, field: str, value: Any) -> np.ndarray:
-    """``value`` as a numeric (bool, integer or float) array, else a one-line error."""
-    try:
-        arr = np.asarray(value)
-    except Exception:  # ragged lists and the like
-        arr = np.asarray([], dtype=object)
-    if arr.dtype.kind not in "biuf":
-        raise DrlrError(
-            f"{source}: field '{field}' holds {arr.dtype} values, expected numbers (floats, ints or bools)"
-        )
-    return arr
-
-
-def _flags(source: str, field: str, value: np.ndarray, offset: str = "row") -> None:
-    """Episode-end flags must be booleans or 0/1."""
-    flat = value.reshape(-1)
-    bad = np.flatnonzero(~np.isin(flat, (0, 1)))
-    if bad.size:
-        raise DrlrError(
-            f"{source}: field '{field}' must hold 0/1 (or true/false), {offset} {int(bad[0])} holds {flat[bad[0]].item()!r}"
-        )
 
 
 def _check_field(
@@ -174,19 +153,6 @@ def _flatten_dict_obs(source: str, obs: Any, layout: Layout | None, field: str) 
         raise DrlrError(f"{source}: field '{field}': {exc}") from None
 
 
-def check_layout(source: str, declared: Sequence[str] | None, layout: Layout | None) -> None:
-    """A flat dataset that names its observation entries must name the env's, in its order."""
-    if declared is None:
-        return
-    declared, expected = [str(k) for k in declared], layout_names(layout)
-    if declared != expected:
-        raise DrlrError(
-            f"{source}: its observations are laid out as [{', '.join(declared)}] but the env "
-            f"flattens [{', '.join(expected) or 'a flat vector, no entries'}]: set "
-            f"env.obs_keys=[{','.join(declared)}] to train on the demos' layout, or re-record them"
-        )
-
-
 def _declared_keys(data_dir: Path) -> list[str] | None:
     """``obs_keys`` of a dataset's metadata (written by ``drlr demos record``), if any."""
     try:
@@ -284,7 +250,9 @@ def read_minari(path: str | os.PathLike, layout: Layout | None = None) -> Tensor
         if isinstance(ep.observations, dict):
             obs = _flatten_dict_obs(str(path), ep.observations, layout, "observations")
         else:
-            obs = torch.as_tensor(_numeric(f"{path}: episode {i}", "observations", ep.observations))
+            obs = torch.as_tensor(
+                numeric_array(f"{path}: episode {i}", "observations", ep.observations)
+            )
         if obs.ndim != 2:
             raise DrlrError(
                 f"{path}: episode {i} field 'observations' has shape {tuple(obs.shape)}, expected (T+1, obs_dim)"
@@ -310,7 +278,7 @@ def _minari_fields(source: str, i: int, ep: Any, obs: torch.Tensor) -> dict[str,
     """An episode's per-step fields, checked: numbers, T rows each (T + 1 observations), 0/1
     episode-end flags set at the last step only."""
     raw = {k: getattr(ep, k) for k in ("actions", "rewards", "terminations", "truncations")}
-    arrays = {k: _numeric(f"{source}: episode {i}", k, v) for k, v in raw.items()}
+    arrays = {k: numeric_array(f"{source}: episode {i}", k, v) for k, v in raw.items()}
     steps = arrays["actions"].shape[0] if arrays["actions"].ndim else 0
     if obs.shape[0] != steps + 1:
         raise DrlrError(
@@ -323,7 +291,7 @@ def _minari_fields(source: str, i: int, ep: Any, obs: torch.Tensor) -> dict[str,
                 f"{source}: episode {i} field '{k}' has shape {arrays[k].shape}, expected ({steps},) like 'actions'"
             )
     for k in ("terminations", "truncations"):
-        _flags(f"{source}: episode {i}", k, arrays[k], offset="step")
+        check_flags(f"{source}: episode {i}", k, arrays[k], offset="step")
         early = np.flatnonzero(arrays[k].reshape(-1)[:-1])
         if early.size:
             raise DrlrError(
@@ -407,7 +375,7 @@ def _npz_fields(source: str, arrays: dict[str, Any]) -> dict[str, torch.Tensor]:
     """The ``.npz`` fields as tensors, checked: numbers, the same row count everywhere, one
     value per row for rewards and the 0/1 episode-end flags."""
     fields = [k for k in (*_NPZ_FIELDS, "next_observations") if k in arrays]
-    checked = {k: _numeric(source, k, arrays[k]) for k in fields}
+    checked = {k: numeric_array(source, k, arrays[k]) for k in fields}
     n = checked["observations"].shape[0] if checked["observations"].ndim else 0
     if n == 0:
         raise DrlrError(
@@ -424,7 +392,7 @@ def _npz_fields(source: str, arrays: dict[str, Any]) -> dict[str, torch.Tensor]:
         if checked[k].ndim > 2 or checked[k].reshape(n, -1).shape[1] != 1:
             raise DrlrError(f"{source}: field '{k}' has shape {checked[k].shape}, expected ({n},)")
     for k in ("terminations", "truncations"):
-        _flags(source, k, checked[k])
+        check_flags(source, k, checked[k])
     return {k: torch.as_tensor(v) for k, v in checked.items()}
 
 
@@ -453,7 +421,6 @@ def load_demos(
         raise DrlrError(
             f"{path}: no such demo dataset; record one with `drlr demos record` or fix demos.path"
         )
-    from drlr.data.lerobot_io import is_lerobot, read_lerobot  # it imports this module
 
     if p.suffix == ".npz":
         demos = read_npz(p, obs_layout)

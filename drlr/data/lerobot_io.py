@@ -35,7 +35,7 @@ import torch
 from tensordict import TensorDict, TensorDictBase
 
 from drlr import DrlrError
-from drlr.data.demo_io import _flags, _numeric, check_layout
+from drlr.data.demo_checks import check_flags, check_layout, numeric_array
 from drlr.data.obs_layout import Layout
 from drlr.data.transitions import transitions
 from drlr.files.safe_io import read_json_object
@@ -130,7 +130,7 @@ def _column(source: str, table: Any, name: str, pa: Any) -> np.ndarray:
     elif pa.types.is_list(col.type) or pa.types.is_large_list(col.type):
         lengths = col.value_lengths().to_numpy(zero_copy_only=False)
     else:
-        return _numeric(source, name, col.to_numpy(zero_copy_only=False).reshape(len(col), 1))
+        return numeric_array(source, name, col.to_numpy(zero_copy_only=False).reshape(len(col), 1))
     if len(lengths) and (lengths != lengths[0]).any():
         row = int(np.flatnonzero(lengths != lengths[0])[0])
         raise DrlrError(
@@ -141,7 +141,7 @@ def _column(source: str, table: Any, name: str, pa: Any) -> np.ndarray:
         raise DrlrError(f"{source}: column '{name}' holds arrays of arrays; drlr reads vectors")
     width = int(lengths[0]) if len(lengths) else 0
     arr = values.to_numpy(zero_copy_only=False).reshape(len(col), width)
-    return _numeric(source, name, arr)
+    return numeric_array(source, name, arr)
 
 
 def _read_frames(root: Path, source: str, columns: list[str]) -> dict[str, np.ndarray]:
@@ -233,7 +233,7 @@ def _episode_ends(source: str, frames: dict[str, np.ndarray], lengths: dict[int,
     flags = {}
     for name in _FLAG_COLUMNS:
         if name in frames:
-            _flags(source, name, frames[name])
+            check_flags(source, name, frames[name])
             flags[name] = frames[name].reshape(n).astype(bool)
     for name in ("next.done", "next.truncated"):
         early = np.flatnonzero(flags.get(name, np.zeros(n, bool)) & ~last)
