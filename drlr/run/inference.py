@@ -39,7 +39,9 @@ def load_agent(
     obs_dim, action_spec = env.observation_spec["observation"].shape[-1], env.action_spec_unbatched
     env.close()
     demos = load_run_demos(cfg, obs_dim, action_spec)
-    algorithm = build_agent(cfg, run_dir, obs_dim, action_spec, demos, train_missing=False).algorithm
+    algorithm = build_agent(
+        cfg, run_dir, obs_dim, action_spec, demos, train_missing=False
+    ).algorithm
     algorithm.loss.load_state_dict(state["loss"])
     algorithm.exploration_policy.load_state_dict(state["policy"])
     refresh_selector(algorithm.exploration_policy)  # the cached demo-side value of the new weights
