@@ -311,6 +311,7 @@ FAMILIES = {
     "sac": _sac_family,  # TorchRL's SAC maths, twin critics, no demos
     "drlr": _sac_family,  # Ours_SAC: the paper's rule in the bootstrap and while acting
     "drlr_qfilter": _sac_family,  # beyond the paper: drlr + Q-filtered BC + demo rows in the critic
+    "drlr_plus": _sac_family,  # beyond the paper: drlr with pi started at mu and kept near it (study 6)
     "ibrl_sac": _sac_family,  # IBRL_SAC: IBRL's per-sample rule
     "rlpd": _sac_family,  # 50/50 demo/online batches, LayerNorm ensemble, no reference
     "td3": _td3_family,  # TorchRL's TD3 maths, Gaussian exploration, no demos

@@ -199,3 +199,20 @@ def test_actor_term_options_refuse_bad_values():
         make().configure_actor_terms(bc_filter="maybe")
     with pytest.raises(DrlrError, match="q_normalize must be >= 0"):
         make().configure_actor_terms(q_normalize=-1.0)
+
+
+def test_drlr_plus_is_drlr_with_the_study6_options():
+    from drlr.config.compose import compose, plain
+
+    options = {
+        "obs_norm": "demo",
+        "pretrain_steps": 3000,
+        "critic_warmup_steps": 2000,
+        "bc_weight": 1.0,
+        "bc_filter": "none",
+        "q_normalize": 2.5,
+    }
+    plus = plain(compose(["algo=drlr_plus"]).algo)
+    drlr = plain(compose(["algo=drlr", *(f"algo.{k}={v}" for k, v in options.items())]).algo)
+    assert plus == {**drlr, "name": "drlr_plus"}
+    assert plain(compose(["algo=drlr"]).algo)["pretrain_steps"] == 0  # the paper's method: off

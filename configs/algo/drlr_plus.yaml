@@ -1,0 +1,56 @@
+# drlr_plus (BEYOND THE PAPER, docs/beyond-the-paper.md): DRLR (Ours_SAC) whose RL policy pi starts
+# at the reference mu and is kept near it while the critic learns: pi's input standardised like mu's,
+# pi fitted to mu before RL, a critic warm-up, and TD3+BC's actor objective (plain BC on every row,
+# the RL term scaled by 2.5 / mean|Q|). Everything else is configs/algo/drlr.yaml; algo=drlr stays
+# the paper's method. Measured in results/study6 (3 seeds, 30,000 frames): pi alone ended at success
+# 1.00 on the sparse drawer and 0.87 on bucket loading (DRLR: 0.00 and 0.13); pi held >= 0.8 over
+# its last three evaluations in 2 of 3 drawer seeds and 1 of 3 bucket seeds. The recommended
+# configuration for deploying pi alone; not yet confirmed at 50,000 frames over 5 seeds.
+name: drlr_plus
+gamma: 0.99                # discount factor (paper Appendix table)
+tau: 0.005                 # target-critic soft-update rate per gradient step (authors' code)
+actor_lr: 3.0e-4           # policy learning rate (paper Appendix table)
+critic_lr: 3.0e-4          # critic learning rate
+alpha_lr: 3.0e-4           # entropy-temperature learning rate
+alpha_init: null           # initial temperature; null = env task_defaults (drawer 0.1, bucket 0.01)
+fixed_alpha: null          # fixed temperature; null = env task_defaults (drawer learned, bucket fixed)
+target_entropy: auto       # learned-temperature target; auto = -|A| (authors' code), half = -|A|/2
+num_qvalue_nets: 2         # twin critics, target = min over them
+num_min: 2                 # target = min over a random subset of this many critics (all if fewer)
+loss_function: l2          # critic regression loss (eq. crtic_update: squared error)
+actor_q_reduction: min     # actor maximises the min over critics (min | mean)
+init_random_frames: 0      # no uniform-random warm-up: the selector acts from the first step (authors' code)
+utd: 1                     # gradient steps per env frame (paper: UTD 1)
+actor_update_interval: 1   # actor and temperature updated every k critic steps
+batch_size: 128            # online replay rows per gradient step (paper Appendix table)
+demo_batch_size: 128       # demo rows per step: the states s' of the DRLR comparison (authors' code)
+prefill_replay: all         # every demo transition copied into the online replay (authors' code); or N: the first N
+demos_in_loss: false       # demo rows only serve the comparison; critics train on replay (paper)
+grad_clip: 1.0             # gradient-norm clip per optimiser (authors' code)
+# selection (drlr.selection)
+uses_reference: true       # the trainer loads or trains a reference policy mu (ref=bc|td3bc)
+rule: drlr                 # a registered selection rule: drlr | drlr_per_sample | drlr_nearest | ibrl | ibrl_soft | none (drlr.selection.registry)
+bootstrap_rule: null       # the critic target's rule, if not the acting one (e.g. none: SAC's target while the selector acts); null = rule
+beta: 10.0                 # Boltzmann inverse temperature of ibrl_soft
+k: 5                       # drlr_nearest: number of nearest demo states per state
+metric: euclidean          # drlr_nearest distance: euclidean | mahalanobis (demo Gaussian)
+ridge: 1.0e-3              # ridge added to the demo covariance (relative to its mean variance)
+compare_batch_size: 128    # demo states drawn per acting step (and per update if demo_batch_size=0)
+# beyond the paper (docs/beyond-the-paper.md)
+bc_weight: 1.0             # Q-filtered behaviour cloning (Nair et al. 2018) weight in the actor loss; 0 = off
+bc_anneal: none            # none | selection: scale bc_weight by the step's bootstrap_ref_selected
+demos_in_critic: false     # demo rows (demo_batch_size) also train the critic (RLPD); actor stays online
+# pi starts at mu (docs/beyond-the-paper.md)
+obs_norm: demo             # pi's input: none (raw states) | demo (standardised with the demo states' mean / std, as mu's)
+pretrain_steps: 3000       # Adam steps (batch 256, actor_lr) fitting pi's deterministic action to pretrain_target on demo states before RL; 0 = off
+pretrain_target: null      # reference (mu's action at the noisy demo state) | demos (the demo action); null = reference when there is one
+pretrain_noise: null       # pretraining input noise in demo-std units; null = the reference's input_noise
+critic_warmup_steps: 2000  # the first N gradient steps train the critic alone; actor and temperature start at step N
+bc_filter: none            # rows of the bc_weight term: q (Nair's Q-filter) | none (every row with a target: plain BC, as TD3+BC)
+q_normalize: 2.5           # TD3+BC's alpha: the actor's RL term scaled by alpha / mean|Q| (Fujimoto & Gu 2021: 2.5); 0 = off
+actor_net:                 # policy network (authors' code: 256-256 ReLU)
+  hidden: [256, 256]
+  activation: ReLU
+critic_net:                # Q network
+  hidden: [256, 256]
+  activation: ReLU
