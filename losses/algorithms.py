@@ -162,9 +162,11 @@ def _beyond_paper(algo_cfg: Mapping[str, Any]) -> dict[str, Any]:
 
 def _with_bc(groups: dict[str, OptimizerGroup], loss, algo_cfg) -> dict[str, OptimizerGroup]:
     """The actor optimiser also steps on ``loss_bc`` when the loss computes it; the actor terms'
-    options (``bc_filter``, ``q_normalize``) are set on the loss."""
+    options (``bc_filter``, ``q_normalize``, ``bc_target``) are set on the loss."""
     loss.configure_actor_terms(
-        algo_cfg.get("bc_filter") or "q", float(algo_cfg.get("q_normalize") or 0.0)
+        algo_cfg.get("bc_filter") or "q",
+        float(algo_cfg.get("q_normalize") or 0.0),
+        algo_cfg.get("bc_target") or "reference",
     )
     if loss.bc_weight > 0:
         groups["actor"].loss_keys = [*groups["actor"].loss_keys, "loss_bc"]

@@ -56,6 +56,7 @@ _VMAP_CRITIC_CALLS = {
 }
 BC_ANNEALS = ("none", "selection")
 BC_FILTERS = ("q", "none")
+BC_TARGETS = ("reference", "demos")
 
 
 @dataclass
@@ -249,8 +250,11 @@ class BootstrapSelectionMixin:
     # -- actor terms beyond the paper ---------------------------------------------------------------
     bc_filter = "q"  # Nair et al.'s Q-filter on the BC rows; "none": every row with a target
     q_normalize = 0.0  # TD3+BC's alpha: the actor's RL term scaled by alpha / mean|Q|; 0 = off
+    bc_target = "reference"  # a* of the BC term on non-demo rows: mu's action; "demos": none
 
-    def configure_actor_terms(self, bc_filter: str = "q", q_normalize: float = 0.0) -> None:
+    def configure_actor_terms(
+        self, bc_filter: str = "q", q_normalize: float = 0.0, bc_target: str = "reference"
+    ) -> None:
         """Options of the actor's loss beyond the paper (``docs/beyond-the-paper.md``):
 
         - ``bc_filter``: ``"q"`` (default) keeps the BC term of :meth:`_bc_loss` on the rows whose
@@ -259,13 +263,20 @@ class BootstrapSelectionMixin:
         - ``q_normalize`` alpha > 0: the RL term of the actor loss (SAC's alpha log pi - Q, TD3's
           -Q) is multiplied by lambda = alpha / mean_i |Q(s_i, pi(s_i))| (detached), TD3+BC's
           normalisation (Fujimoto & Gu 2021, eq. 3, alpha = 2.5 there): with ``bc_weight`` 1 the
-          BC term and the RL term then keep comparable scales whatever the reward scale.
+          BC term and the RL term then keep comparable scales whatever the reward scale;
+        - ``bc_target``: ``"reference"`` (default) clones mu's action on the rows that are not
+          demo rows and the demonstrator's on demo rows; ``"demos"`` clones the demonstrator's
+          action on the demo rows only (TD3+BC's dataset actions), so a reference weaker than the
+          demos does not pull pi toward it.
         """
+        if bc_target not in BC_TARGETS:
+            raise DrlrError(f"unknown bc_target {bc_target!r}: use one of {BC_TARGETS}")
         if bc_filter not in BC_FILTERS:
             raise DrlrError(f"unknown bc_filter {bc_filter!r}: use one of {BC_FILTERS}")
         if q_normalize < 0:
             raise DrlrError(f"q_normalize must be >= 0 (0 = off), got {q_normalize}")
         self.bc_filter, self.q_normalize = bc_filter, float(q_normalize)
+        self.bc_target = bc_target
 
     def _normalized(self, loss: torch.Tensor, q: torch.Tensor) -> torch.Tensor:
         """The per-row actor loss times TD3+BC's lambda = q_normalize / mean|Q| (unchanged when off)."""
@@ -316,7 +327,7 @@ class BootstrapSelectionMixin:
                 else is_demo.reshape(tensordict.shape)
             )
             demo_action = tensordict.get(keys.action)
-            if self.reference is not None:
+            if self.reference is not None and self.bc_target == "reference":
                 a_star = torch.where(is_demo.unsqueeze(-1), demo_action, self._mu(obs))
                 has_target = torch.ones_like(is_demo)
             else:

@@ -216,3 +216,19 @@ def test_drlr_plus_is_drlr_with_the_study6_options():
     drlr = plain(compose(["algo=drlr", *(f"algo.{k}={v}" for k, v in options.items())]).algo)
     assert plus == {**drlr, "name": "drlr_plus"}
     assert plain(compose(["algo=drlr"]).algo)["pretrain_steps"] == 0  # the paper's method: off
+
+
+def test_bc_target_demos_clones_the_demonstrator_on_demo_rows_only():
+    from test_qfilter import W, make, mixed_batch
+
+    td = mixed_batch()
+    loss = make(bc_weight=W)
+    loss.configure_actor_terms(bc_filter="none", bc_target="demos")
+    out = loss(td)
+    s, a, demo = td["observation"], td["action"], td["is_demo"].reshape(-1)
+    pi = torch.tanh(0.5 * s[:, :1])
+    err = (pi - a).pow(2).sum(-1)
+    torch.testing.assert_close(out["loss_bc"], W * torch.where(demo, err, 0.0).mean())
+    assert float(out["bc_filtered"]) == pytest.approx(float(demo.float().mean()))
+    with pytest.raises(DrlrError, match="unknown bc_target"):
+        loss.configure_actor_terms(bc_target="mu")

@@ -264,6 +264,7 @@ class AlgoConfig(_Group):
     critic_warmup_steps: Count = None
     bc_filter: Choice("q", "none") = None
     q_normalize: Float(0, what=" (0 = off)") = None
+    bc_target: Choice("reference", "demos") = None
     actor_net: NetConfig | None = None
     critic_net: NetConfig | None = None
 
