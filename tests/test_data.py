@@ -65,7 +65,9 @@ def test_wrong_shape_names_file_field_and_expected_shape(tmp_path, pendulum_epis
 def test_nan_is_rejected_with_row(tmp_path, pendulum_episodes):
     pendulum_episodes[1]["action"][3] = float("nan")
     path = _write(tmp_path, pendulum_episodes)
-    with pytest.raises(DrlrError, match=r"'action' holds NaN or inf \(first at row 23 \(episode 1, step 3\)\)"):
+    with pytest.raises(
+        DrlrError, match=r"'action' holds NaN or inf \(first at row 23 \(episode 1, step 3\)\)"
+    ):
         load_demos(path, (3,), (1,))
 
 
