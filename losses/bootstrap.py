@@ -285,6 +285,17 @@ class BootstrapSelectionMixin:
         return loss * (self.q_normalize / q.detach().abs().mean().clamp_min(1e-6))
 
     # -- Q-filtered behaviour cloning --------------------------------------------------------------
+    def deterministic_action(self, tensordict: TensorDictBase) -> torch.Tensor:
+        """pi's deterministic action at the rows (for SAC the tanh of the Gaussian mean scaled to
+        the action box, what evaluation deploys; for TD3 the actor's output) through the loss's
+        trainable actor parameters: the gradient reaches them (the BC term, pretraining)."""
+        with (
+            set_exploration_type(ExplorationType.DETERMINISTIC),
+            self.actor_network_params.to_module(self.actor_network, preserve_module_state=False),
+        ):
+            td = tensordict.select(*self.actor_network.in_keys, strict=False).copy()
+            return self.actor_network(td).get(self.tensor_keys.action)
+
     def _bc_loss(self, tensordict: TensorDictBase) -> tuple[torch.Tensor, torch.Tensor]:
         r"""Q-filtered behaviour cloning (Nair et al. 2018, "Overcoming exploration in reinforcement
         learning with demonstrations", ICRA 2018, arXiv:1709.10089: the behaviour cloning loss and
@@ -313,12 +324,7 @@ class BootstrapSelectionMixin:
         """
         keys = self.tensor_keys
         obs = tensordict.get(keys.observation)
-        with (
-            set_exploration_type(ExplorationType.DETERMINISTIC),
-            self.actor_network_params.to_module(self.actor_network, preserve_module_state=False),
-        ):
-            td = tensordict.select(*self.actor_network.in_keys, strict=False).copy()
-            pi = self.actor_network(td).get(keys.action)
+        pi = self.deterministic_action(tensordict)
         with torch.no_grad():
             is_demo = tensordict.get(keys.is_demo, None)
             is_demo = (

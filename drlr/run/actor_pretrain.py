@@ -37,7 +37,6 @@ from typing import Any
 import torch
 from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import TensorDictModuleBase
-from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from drlr import DrlrError
 from drlr.losses import Algorithm
@@ -79,14 +78,9 @@ class PretrainSettings:
 
 
 def deterministic_action(loss, obs: torch.Tensor) -> torch.Tensor:
-    """pi's deterministic action at ``obs`` through the loss's trainable actor parameters (the
-    gradient reaches them)."""
-    with (
-        set_exploration_type(ExplorationType.DETERMINISTIC),
-        loss.actor_network_params.to_module(loss.actor_network, preserve_module_state=False),
-    ):
-        td = TensorDict({"observation": obs}, obs.shape[:-1])
-        return loss.actor_network(td).get("action")
+    """pi's deterministic action at ``obs`` (the loss's
+    :meth:`~drlr.losses.bootstrap.BootstrapSelectionMixin.deterministic_action`)."""
+    return loss.deterministic_action(TensorDict({"observation": obs}, obs.shape[:-1]))
 
 
 def _targets(settings: PretrainSettings, reference, noisy: torch.Tensor, act) -> torch.Tensor:

@@ -136,25 +136,22 @@ class TrainingRun:
         )
         self._build_data()
         self._build_trainer()
+        episodes = int(cfg.reference.get("eval_episodes", 5))
+        on_termination = bool(cfg.env.get("success_on_termination", False))
         self.reference_eval = (
             {}
             if self.resume_state
             else log_reference_at_start(
-                self.reference,
-                self.eval_env,
-                int(cfg.reference.get("eval_episodes", 5)),
-                self.logger,
-                bool(cfg.env.get("success_on_termination", False)),
+                self.reference, self.eval_env, episodes, self.logger, on_termination
             )
         )
-        episodes = int(cfg.reference.get("eval_episodes", 5))
         log_pretrained_at_start(
             pretrained,
             self.algorithm.eval_policy,
             self.eval_env,
             episodes,
             self.logger,
-            bool(cfg.env.get("success_on_termination", False)),
+            on_termination,
         )
         if self.resume_state is not None:
             self._restore(self.resume_state)
