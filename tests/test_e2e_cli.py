@@ -8,6 +8,7 @@ import time
 
 import numpy as np
 import torch
+import yaml
 from conftest import FAST, run_cli
 
 TRAIN = [
@@ -49,6 +50,8 @@ def test_train_resume_eval_and_bad_input(tmp_path):
     res = run_cli("train", f"resume={run}", "total_frames=900", cwd=tmp_path)
     assert res.returncode == 0, res.stderr[-2000:]
     assert (run / "checkpoints" / "latest").read_text() == "ckpt-0000000900"
+    saved = yaml.safe_load((run / "config.yaml").read_text())
+    assert (saved["total_frames"], saved["resume"]) == (900, None)  # the budget it trained to
     sizes = _csv(run / "metrics" / "scalars" / "replay" / "size.csv")
     assert sizes[-1] == (900.0, 900.0)  # the restored 600 transitions plus 300 new ones
     runs = sorted((run / "wandb").glob("offline-run-*"))

@@ -23,7 +23,7 @@ from omegaconf import DictConfig, OmegaConf
 from drlr import DrlrError
 from drlr.collectors import make_collector
 from drlr.config.compose import plain
-from drlr.config.run_config import require_resume_code_allowed
+from drlr.config.run_config import record_resumed_config, require_resume_code_allowed
 from drlr.data import (
     DemoStorage,
     MixedSampler,
@@ -112,6 +112,8 @@ class TrainingRun:
             self.run_dir.mkdir(parents=True, exist_ok=True)
             OmegaConf.save(cfg, self.run_dir / "config.yaml")
         self._build(resume)
+        if resume:  # what it trains to now (a raised total_frames) is what reports read
+            record_resumed_config(self.run_dir, cfg)
 
     def _close_partial(self) -> None:
         """Close what a failed build opened (best effort: the build's error is the one raised)."""
