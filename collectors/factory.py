@@ -29,10 +29,13 @@ def make_collector(
     *,
     total_frames: int,
     init_random_frames: int = 0,
+    devices: Mapping[str, Any] | None = None,
 ) -> BaseCollector:
     """A collector yielding ``frames_per_batch`` frames per iteration until ``total_frames``.
 
     ``env_fn`` must be picklable (workers are spawned): use :class:`drlr.envs.EnvFactory`.
+    ``devices``: TorchRL's ``policy_device``, ``env_device`` and ``storing_device`` for a learner
+    off the CPU (``drlr.run.placement.collector_devices``); none: TorchRL's defaults.
     """
     kind = collector_cfg["kind"]
     frames_per_batch = int(collector_cfg["frames_per_batch"])
@@ -48,6 +51,7 @@ def make_collector(
         total_frames=int(total_frames),
         init_random_frames=int(init_random_frames) or None,
         auto_register_policy_transforms=False,
+        **dict(devices or {}),
     )
     if kind == "single":
         return Collector(env_fn, policy, **common)

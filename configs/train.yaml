@@ -16,6 +16,7 @@ resume: null                # a run dir to continue (same run id, same step coun
 log_interval: 1000          # frames between two logs of the same training metric
 progress: true              # tqdm bar on a terminal; elsewhere a plain line every 1/20 of the run
 threads: 1                  # torch intra-op threads of the learner (1: fastest for small MLPs on a busy CPU)
+device: auto                # the learner's device: auto (the GPU when PyTorch sees one, else the CPU) | cpu | cuda | cuda:N
 
 demos:
   path: null                # Minari or LeRobot dataset folder, or .npz; null = the task's shipped demos, if any

@@ -53,6 +53,7 @@ _FACTORY_KEYS = {
     "name",
     "max_episode_steps",
     "num_envs",
+    "device",
     "success_on_termination",
     "task_metrics",
     "task_defaults",

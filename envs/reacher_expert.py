@@ -16,7 +16,10 @@ from __future__ import annotations
 import numpy as np
 
 LINKS = (0.1, 0.11)  # arm and forearm lengths to the fingertip (Reacher's MJCF)
-KP, KD = 0.5, 0.1  # torque per radian of joint error, per rad/s of joint velocity (tuned on 30 episodes)
+KP, KD = (
+    0.5,
+    0.1,
+)  # torque per radian of joint error, per rad/s of joint velocity (tuned on 30 episodes)
 
 
 def _wrap(angle: np.ndarray) -> np.ndarray:

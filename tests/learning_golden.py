@@ -63,6 +63,7 @@ OVERRIDES = [
     "ref.steps=20",
     "reference.eval_episodes=0",
     "threads=1",
+    "device=cpu",
     "seed=3",
 ]
 SMALL = {"demo_batch_size": 16, "compare_batch_size": 16}  # where the algo has them

@@ -4,6 +4,7 @@
 name: bucket_loading            # project task (drlr.envs.bucket_loading:make_bucket_loading_env)
 max_episode_steps: null         # the env ends the episode itself after `horizon` steps
 num_envs: 1                     # envs batched in one env (per collector worker); the paper ran 1
+device: cpu                     # where the physics steps: cpu, or auto (the learner's device: the task is pure batched torch)
 success_on_termination: false   # success is the env's `success` entry, the outcome set at the last step
 task_metrics: [fill_rate, end_pose_error]  # per-step entries averaged at episode end
 reward: sparse                  # sparse: the paper's R_f + R_e on the last steps, -fail_cost on failure; dense: + potential shaping

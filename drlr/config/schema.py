@@ -142,6 +142,15 @@ def StrList(options: Sequence[str] | None = None, nullable: bool = False) -> Any
     return checked(check, text, nullable)
 
 
+def _is_device_name(name: Any) -> bool:
+    """``auto``, ``cpu``, ``cuda`` or ``cuda:N`` (whether the device exists is checked when the
+    run is built, :func:`drlr.run.placement.resolve_device`)."""
+    if not isinstance(name, str):
+        return False
+    kind, sep, index = name.partition(":")
+    return name in ("auto", "cpu", "cuda") or (kind == "cuda" and sep == ":" and index.isdigit())
+
+
 def _is_activation(name: Any) -> bool:
     from torch import nn
 
@@ -187,6 +196,7 @@ class NetConfig(_Group):
 class EnvConfig(_Group):
     name: Str() = None
     num_envs: Size = None
+    device: Choice("cpu", "auto", nullable=True) = None
     max_episode_steps: Int(1, nullable=True) = None
     success_on_termination: Bool() = None
 
@@ -322,6 +332,7 @@ class RunConfig(_Group):
     log_interval: Int(1, what=" (frames)") = None
     progress: Bool() = None
     threads: Int(1) = None
+    device: checked(_is_device_name, "auto, cpu, cuda or cuda:N", False) = None
     env: EnvConfig | None = None
     algo: AlgoConfig | None = None
     collector: CollectorConfig | None = None

@@ -22,6 +22,7 @@ import torch
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 
+from drlr.modules.device import module_device
 from drlr.selection import reference_action
 
 NEXT_REF_ACTION = ("next", "ref_action")
@@ -41,7 +42,8 @@ def reference_actions(
     in a full one, and the losses evaluate mu on full batches (128 rows by default), so a stored
     action equals, bitwise, the one the loss would have computed for the same state.
     """
-    n = obs.shape[0]
+    n, host = obs.shape[0], obs.device
+    obs = obs.to(module_device(reference))  # the same tensor where mu lives there (the CPU)
     with torch.no_grad():
         parts = []
         for start in range(0, n, rows):
@@ -50,7 +52,8 @@ def reference_actions(
             if short:
                 chunk = torch.cat([chunk, chunk[:1].expand(short, *chunk.shape[1:])], 0)
             parts.append(reference_action(reference, chunk)[: rows - short])
-    return torch.cat(parts, 0) if len(parts) != 1 else parts[0]
+    out = torch.cat(parts, 0) if len(parts) != 1 else parts[0]
+    return out.to(host)
 
 
 def stores_reference_actions(loss) -> bool:

@@ -62,19 +62,28 @@ class MixedSampler:
         demos: DemoStorage | None,
         batch_size: int,
         demo_batch_size: int = 0,
+        device: torch.device | str | None = None,
     ):
+        """``device``: where :meth:`sample` puts each batch (the learner's, when it is not the
+        CPU; the storages stay in host memory)."""
         if demo_batch_size and demos is None:
             raise DrlrError(
                 "demo_batch_size > 0 needs demonstrations: set demos.path or demo_batch_size=0"
             )
         self.online, self.demos = online, demos
         self.batch_size, self.demo_batch_size = int(batch_size), int(demo_batch_size)
+        self.device = None if device is None or torch.device(device).type == "cpu" else device
         self._prioritized = is_prioritized(online)
         self._uniform = reads_uniform_rows(online) and (
             not self.demo_batch_size or reads_uniform_rows(demos)
         )
 
     def sample(self) -> TensorDictBase:
+        """One training batch: ``batch_size`` online rows, then ``demo_batch_size`` demo rows."""
+        batch = self._sample()
+        return batch if self.device is None else batch.to(self.device, non_blocking=True)
+
+    def _sample(self) -> TensorDictBase:
         if self._uniform:  # the same rows, read from the storages' tensors (drlr.data.uniform_rows)
             if not self.demo_batch_size:
                 return uniform_rows(self.online, self.batch_size)
@@ -96,4 +105,6 @@ class MixedSampler:
     def update_priority(self, batch: TensorDictBase) -> None:
         """Write the loss's ``td_error`` back as priorities of the online rows (prioritized only)."""
         if self._prioritized and "td_error" in batch.keys():
+            if self.device is not None:  # the priorities live with the storage, in host memory
+                batch = batch.select("index", "td_error", "priority_weight", strict=False).cpu()
             self.online.update_tensordict_priority(batch)

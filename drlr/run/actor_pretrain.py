@@ -40,6 +40,7 @@ from tensordict.nn import TensorDictModuleBase
 
 from drlr import DrlrError
 from drlr.losses import Algorithm
+from drlr.modules.device import module_device
 
 TARGETS = ("reference", "demos")
 
@@ -110,8 +111,10 @@ def pretrain_actor(
     if demos is None or demos.shape[0] == 0:
         raise DrlrError("algo.pretrain_steps > 0 needs demonstrations: pass demos.path=<dataset>")
     loss = algorithm.loss
-    obs_all, act_all = demos["observation"].detach(), demos["action"].detach()
-    std = obs_all.std(0) if obs_all.shape[0] > 1 else torch.ones(obs_all.shape[-1])
+    device = module_device(loss)  # the learner's (the same tensors on the CPU)
+    obs_all = demos["observation"].detach().to(device)
+    act_all = demos["action"].detach().to(device)
+    std = obs_all.std(0) if obs_all.shape[0] > 1 else torch.ones(obs_all.shape[-1], device=device)
     gen = torch.Generator().manual_seed(int(seed))
     params = [p for p in loss.actor_network_params.flatten_keys().values() if p.requires_grad]
     opt = torch.optim.Adam(params, lr=settings.lr)
@@ -120,8 +123,8 @@ def pretrain_actor(
         idx = torch.randint(
             obs_all.shape[0], (min(settings.batch_size, obs_all.shape[0]),), generator=gen
         )
-        obs = obs_all[idx]
-        noisy = obs + settings.noise * std * torch.randn(obs.shape, generator=gen)
+        obs = obs_all[idx.to(device)]
+        noisy = obs + settings.noise * std * torch.randn(obs.shape, generator=gen).to(device)
         target = _targets(settings, reference, noisy, act_all[idx])
         value = (deterministic_action(loss, noisy) - target).pow(2).sum(-1).mean()
         opt.zero_grad(set_to_none=True)

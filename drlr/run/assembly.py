@@ -24,6 +24,7 @@ from drlr.data import (
 )
 from drlr.envs import observation_layout
 from drlr.losses import Algorithm, BuildContext, make_algorithm
+from drlr.run.placement import CPU, place_algorithm, place_modules
 
 DEFAULT_REPLAY_CAPACITY = 1_000_000
 
@@ -156,9 +157,19 @@ class Agent:
 
 
 def build_agent(
-    cfg: DictConfig, run_dir: Path, obs_dim: int, action_spec, demos, train_missing: bool = True
+    cfg: DictConfig,
+    run_dir: Path,
+    obs_dim: int,
+    action_spec,
+    demos,
+    train_missing: bool = True,
+    device: torch.device = CPU,
 ) -> Agent:
     """The reference policy of the run (:func:`run_reference`: loaded, else trained and saved in
-    ``run_dir`` when ``train_missing``), then the algorithm built around it and the demos."""
+    ``run_dir`` when ``train_missing``), then the algorithm built around it and the demos, both
+    moved to ``device`` (:mod:`drlr.run.placement`)."""
     reference = run_reference(cfg, run_dir, demos, obs_dim, action_spec, train_missing)
-    return Agent(reference, build_algorithm(cfg, obs_dim, action_spec, demos, reference))
+    algorithm = build_algorithm(cfg, obs_dim, action_spec, demos, reference)
+    place_modules(device, reference)
+    place_algorithm(algorithm, device)
+    return Agent(reference, algorithm)

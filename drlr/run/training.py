@@ -61,6 +61,7 @@ from drlr.run.hooks import (
 )
 from drlr.run.interval_log import IntervalMeanTrainer
 from drlr.run.loggers import drop_scalars_after, make_logger
+from drlr.run.placement import cast_env, collector_devices, env_device, on_cpu, resolve_device
 from drlr.run.progress import make_progress
 from drlr.run.reference_eval import log_reference_at_start
 from drlr.run.round_mean import RoundMean, RoundMeanLogHook
@@ -101,12 +102,20 @@ class TrainingRun:
         self.resume_ckpt = latest_checkpoint(resume) if resume else None
         self.resume_state = load_state(self.resume_ckpt) if resume else None
         torch.set_num_threads(int(cfg.get("threads", 1)))
+        self.device = resolve_device(cfg.get("device"))  # drlr.run.placement
+        self.env_device = env_device(plain(cfg.env), self.device)
         seed_everything(int(cfg.seed))
-        self.eval_env = make_env(
-            plain(cfg.env), seed=int(cfg.seed) + 10_000, render=bool(cfg.eval.video)
+        env = make_env(
+            plain(cfg.env),
+            seed=int(cfg.seed) + 10_000,
+            render=bool(cfg.eval.video),
+            device=str(self.env_device),
         )
-        self.obs_dim = self.eval_env.observation_spec["observation"].shape[-1]
-        self.action_spec = self.eval_env.action_spec_unbatched
+        self.obs_dim = env.observation_spec["observation"].shape[-1]
+        self.action_spec = env.action_spec_unbatched  # the modules are built on the CPU, then moved
+        if not on_cpu(self.action_spec.device):
+            self.action_spec = self.action_spec.cpu()
+        self.eval_env = cast_env(env, self.device)
         self.demos = load_run_demos(cfg, self.obs_dim, self.action_spec)
         if not resume:
             self.run_dir.mkdir(parents=True, exist_ok=True)
@@ -130,7 +139,13 @@ class TrainingRun:
     def _build(self, resume: str | Path | None) -> None:
         cfg = self.cfg
         agent = build_agent(  # a resumed run keeps the reference it started with
-            cfg, self.run_dir, self.obs_dim, self.action_spec, self.demos, resume is None
+            cfg,
+            self.run_dir,
+            self.obs_dim,
+            self.action_spec,
+            self.demos,
+            resume is None,
+            self.device,
         )
         self.reference, self.algorithm = agent.reference, agent.algorithm
         pretrained = (  # pi starts at mu (algo.pretrain_steps); a resumed run restores its weights
@@ -182,7 +197,11 @@ class TrainingRun:
         if self.demo_storage is not None and self.resume_state is None:
             prefill_replay(self.replay, self.demo_storage.demos, cfg, self._replay_capacity())
         self.sampler = MixedSampler(
-            self.replay, self.demo_storage, cfg.algo.batch_size, cfg.algo.get("demo_batch_size", 0)
+            self.replay,
+            self.demo_storage,
+            cfg.algo.batch_size,
+            cfg.algo.get("demo_batch_size", 0),
+            device=self.device,
         )
 
     def _frames_done(self) -> int:
@@ -195,7 +214,10 @@ class TrainingRun:
                 f"the run already has {done} frames >= total_frames={cfg.total_frames}: raise total_frames to continue"
             )
         env_fn = EnvFactory(
-            plain(cfg.env), num_envs=int(cfg.env.get("num_envs", 1)), seed=int(cfg.seed)
+            plain(cfg.env),
+            num_envs=int(cfg.env.get("num_envs", 1)),
+            seed=int(cfg.seed),
+            device=str(self.env_device),
         )
         self.collector = make_collector(
             plain(cfg.collector),
@@ -203,6 +225,7 @@ class TrainingRun:
             self.algorithm.exploration_policy,
             total_frames=int(cfg.total_frames) - done,
             init_random_frames=max(0, random_frames(cfg) - done),
+            devices=collector_devices(self.device, self.env_device),
         )
         self.collector.set_seed(int(cfg.seed) + done)
         if done:
