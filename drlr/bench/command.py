@@ -27,6 +27,11 @@ def bench(opts: dict[str, Any], log: Callable[[str], None] = print) -> tuple[lis
             f"frames after {plan.batch} random and {plan.warmup} warm-up frames; {plan.rounds} rounds "
             f"on cores {plan.cores}; load average {os.getloadavg()[0]:.2f}"
         )
+        if plan.device != "cpu":
+            log(
+                f"drlr bench: drlr's learner on {plan.device}, the floors on the CPU: the ratios "
+                "compare the two devices, not the loops"
+            )
         try:
             os.sched_setaffinity(0, set(plan.cores))  # the preparation stays on the bench's cores
             torch.set_num_threads(1)

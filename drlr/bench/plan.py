@@ -13,6 +13,7 @@ from drlr import DrlrError
 from drlr.bench.families import FLOORS, floor_of
 from drlr.bench.inputs import prepare_inputs
 from drlr.bench.overrides import as_list, compose_for, env_overrides, replay_capacity
+from drlr.run.placement import resolve_device
 
 DEFAULTS: dict[str, Any] = {
     "env": "HalfCheetah-v5,open_drawer",
@@ -23,6 +24,7 @@ DEFAULTS: dict[str, Any] = {
     "cores": None,
     "seed": 0,
     "ref_steps": None,
+    "device": "cpu",  # drlr's learner (the floors run on the CPU; docs/devices.md)
     "out": None,
 }
 
@@ -50,6 +52,7 @@ class Plan:
     seed: int
     ref_steps: int | None
     workdir: Path
+    device: str = "cpu"
     jobs: list[Job] = field(default_factory=list)
 
 
@@ -78,6 +81,7 @@ def make_plan(opts: dict[str, Any], workdir: Path) -> Plan:
         seed=int(opts["seed"]),
         ref_steps=None if opts["ref_steps"] is None else int(opts["ref_steps"]),
         workdir=workdir,
+        device=str(resolve_device(opts.get("device", "cpu"))),
     )
 
 
@@ -146,6 +150,7 @@ def drlr_job(plan: Plan, env: str, algo: str, inputs: dict[str, str]) -> Job:
         "eval.interval=0",
         "checkpoint.interval=0",
         "threads=1",
+        f"device={plan.device}",
         f"seed={plan.seed}",
     ]
     if needs_demos(cfg) and "demos" in inputs:
