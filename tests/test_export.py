@@ -300,3 +300,23 @@ def test_dict_observation_is_flattened_inside_the_file(tmp_path, capsys):
     flat = torch.from_numpy(flatten_arrays({k: got[k] for k, _ in layout}, layout, batch_dims=1))
     expected, _ = _torch_actions(run, "rl", flat, allow_code=True)
     assert np.abs(got["action"] - expected.numpy()).max() <= 1e-5
+
+
+def test_drlr_eval_runs_the_reference_alone_on_the_same_initial_states(runs):
+    from omegaconf import OmegaConf
+
+    from drlr.config.compose import plain
+    from drlr.reference.policy import load_reference
+    from drlr.run.evaluation import evaluate_policies
+    from drlr.run.inference import evaluate_checkpoint
+
+    metrics, _ = evaluate_checkpoint(str(runs["drlr"]), 2, seed=7)
+    assert {"rl/return", "hybrid/return", "reference/return"} <= set(metrics)
+    alone, _ = evaluate_checkpoint(str(runs["drlr"]), 2, policy="reference", seed=7)
+    assert alone["reference/return"] == metrics["reference/return"]  # same states, deterministic
+    env_cfg = plain(OmegaConf.load(runs["drlr"] / "config.yaml").env)
+    env = make_env(env_cfg, seed=7)
+    mu = load_reference(runs["drlr"] / "reference.pt", 3, env.action_spec_unbatched)
+    want, _ = evaluate_policies({"mu": mu}, env, 2, seed=7)["mu"]
+    assert alone["reference/return"] == pytest.approx(want["return"], rel=1e-6)
+    assert "reference/return" not in evaluate_checkpoint(str(runs["sac"]), 1)[0]  # no mu: none

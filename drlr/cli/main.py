@@ -4,7 +4,7 @@
 
     drlr train [hydra overrides]                 train (default: SAC on Pendulum-v1, a few minutes)
     drlr train -m env=a,b algo=x,y seed=10,11    a sweep: every cell of the grid, one process per core
-    drlr eval checkpoint=<run dir> [episodes=N video=true policy=rl|hybrid seed=N allow_code=false
+    drlr eval checkpoint=<run dir> [episodes=N video=true policy=rl|hybrid|reference seed=N allow_code=false
                                     reference.checkpoint=<file>]
     drlr convert checkpoint=<run dir you trust>  rewrite an older run's checkpoints in the safe form
     drlr demos record env=<task> n=10 [out=<dir> noise=0.1 quality=expert seed=0 format=minari|lerobot

@@ -59,12 +59,16 @@ def evaluate_checkpoint(
 ) -> tuple[dict[str, Any], list[Path] | None]:
     """Evaluation metrics of a checkpoint (and the video path when ``video`` is set).
 
-    Every policy of the method is evaluated from the same initial states (``rl``, and ``hybrid``
-    for methods with a reference; :func:`drlr.run.evaluation.evaluate_policies`), or only ``policy``.
+    Every policy of the method is evaluated from the same initial states (``rl``; ``hybrid`` and
+    ``reference``, mu alone, for methods with a reference policy;
+    :func:`drlr.run.evaluation.evaluate_policies`), or only ``policy``.
     Returns ``{"frames": N, "<policy>/<metric>": value, ...}``.
     """
     algorithm, cfg, ckpt, state = load_agent(checkpoint, allow_code, reference)
-    policies = algorithm.extras.get("eval_policies", {"rl": algorithm.eval_policy})
+    policies = dict(algorithm.extras.get("eval_policies", {"rl": algorithm.eval_policy}))
+    mu = getattr(algorithm.loss, "reference", None)
+    if mu is not None:  # is pi alone at or above the policy it started from, on the same states?
+        policies["reference"] = mu
     if policy is not None:
         if policy not in policies:
             raise DrlrError(
