@@ -19,6 +19,7 @@ from drlr import DrlrError
 from drlr.data.replay import is_prioritized
 from drlr.data.transitions import TRANSITION_KEYS
 from drlr.data.uniform_rows import mixed_uniform_rows, reads_uniform_rows, uniform_rows
+from drlr.modules.device import on_cpu
 
 
 class DemoStorage(TensorDictReplayBuffer):
@@ -72,7 +73,7 @@ class MixedSampler:
             )
         self.online, self.demos = online, demos
         self.batch_size, self.demo_batch_size = int(batch_size), int(demo_batch_size)
-        self.device = None if device is None or torch.device(device).type == "cpu" else device
+        self.device = None if device is None or on_cpu(device) else device
         self._prioritized = is_prioritized(online)
         self._uniform = reads_uniform_rows(online) and (
             not self.demo_batch_size or reads_uniform_rows(demos)

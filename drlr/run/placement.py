@@ -26,19 +26,7 @@ import torch
 from torch import nn
 
 from drlr import DrlrError
-from drlr.modules.device import module_device
-
-__all__ = [
-    "CPU",
-    "cast_env",
-    "collector_devices",
-    "env_device",
-    "module_device",
-    "on_cpu",
-    "place_algorithm",
-    "place_modules",
-    "resolve_device",
-]
+from drlr.modules.device import on_cpu
 
 CPU = torch.device("cpu")
 TORCH_NATIVE_TASKS = ("bucket_loading",)  # tasks whose physics is batched torch (env.device=auto)
@@ -78,10 +66,6 @@ def env_device(env_cfg: Mapping[str, Any], learner: torch.device) -> torch.devic
     return CPU
 
 
-def on_cpu(device: torch.device) -> bool:
-    return torch.device(device).type == "cpu"
-
-
 def place_modules(device: torch.device, *modules: nn.Module | None) -> None:
     """Move the modules to ``device`` in place (their parameters stay the same objects, so
     optimisers built over them keep working); nothing on the CPU."""
@@ -95,8 +79,6 @@ def place_modules(device: torch.device, *modules: nn.Module | None) -> None:
 def place_algorithm(algorithm: Any, device: torch.device) -> None:
     """Every module of a :class:`~drlr.losses.Algorithm` on ``device``: the loss (networks,
     targets, reference, demo states), the exploration policy and the evaluation policies."""
-    if on_cpu(device):
-        return
     policies = list(algorithm.extras.get("eval_policies", {}).values())
     place_modules(
         device, algorithm.loss, algorithm.exploration_policy, algorithm.eval_policy, *policies

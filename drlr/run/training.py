@@ -34,6 +34,7 @@ from drlr.data import (
 )
 from drlr.data.reference_actions import StoreReferenceActions, holds_reference_actions
 from drlr.envs import EnvFactory, make_env
+from drlr.modules.device import on_cpu
 from drlr.run.actor_pretrain import log_pretrained_at_start, pretrain_at_start
 from drlr.run.assembly import (
     DEFAULT_REPLAY_CAPACITY,
@@ -61,7 +62,7 @@ from drlr.run.hooks import (
 )
 from drlr.run.interval_log import IntervalMeanTrainer
 from drlr.run.loggers import drop_scalars_after, make_logger
-from drlr.run.placement import cast_env, collector_devices, env_device, on_cpu, resolve_device
+from drlr.run.placement import cast_env, collector_devices, env_device, resolve_device
 from drlr.run.progress import make_progress
 from drlr.run.reference_eval import log_reference_at_start
 from drlr.run.round_mean import RoundMean, RoundMeanLogHook
