@@ -11,7 +11,8 @@ Three sources of environments:
   :data:`PROJECT_ENVS` as ``"module:callable"`` strings so that nothing is imported before it is used.
 
 Every env gets the same transforms: float32 observations, a step counter (time-limit truncation),
-the running episode return and an init tracker. A project env factory is called as
+the running episode return and an init tracker; the training env may add more
+(``extra_transforms``). A project env factory is called as
 ``factory(num_envs=N, seed=S, device=D, **task_kwargs)`` and returns a TorchRL ``EnvBase`` whose
 observation is the flat ``"observation"`` entry and whose action lies in a ``Bounded`` box.
 """
@@ -19,7 +20,7 @@ observation is the flat ``"observation"`` entry and whose action lies in a ``Bou
 from __future__ import annotations
 
 import importlib
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 from torchrl.envs import (
@@ -29,6 +30,7 @@ from torchrl.envs import (
     InitTracker,
     RewardSum,
     StepCounter,
+    Transform,
     TransformedEnv,
 )
 
@@ -114,13 +116,19 @@ def make_env(
     device: str = "cpu",
     seed: int = 0,
     render: bool = False,
+    extra_transforms: Sequence[Transform] = (),
 ) -> TransformedEnv:
-    """The task with float32 observations, step counter, episode return and init tracker."""
+    """The task with float32 observations, step counter, episode return and init tracker, then
+    copies of ``extra_transforms`` (e.g. the training env's
+    :class:`~drlr.selection.pi_episodes.PiEpisodes`)."""
     base = make_base_env(env_cfg, num_envs=num_envs, device=device, seed=seed, render=render)
     max_steps = env_cfg.get("max_episode_steps")
+    extra = [t.clone() for t in extra_transforms]
     return TransformedEnv(
         base,
-        Compose(DoubleToFloat(), StepCounter(max_steps=max_steps), RewardSum(), InitTracker()),
+        Compose(
+            DoubleToFloat(), StepCounter(max_steps=max_steps), RewardSum(), InitTracker(), *extra
+        ),
     )
 
 
@@ -128,10 +136,22 @@ class EnvFactory:
     """Picklable ``make_env`` with bound arguments, for collector workers and evaluation."""
 
     def __init__(
-        self, env_cfg: Mapping[str, Any], num_envs: int = 1, device: str = "cpu", seed: int = 0
+        self,
+        env_cfg: Mapping[str, Any],
+        num_envs: int = 1,
+        device: str = "cpu",
+        seed: int = 0,
+        extra_transforms: Sequence[Transform] = (),
     ):
         self.env_cfg = dict(env_cfg)
         self.num_envs, self.device, self.seed = num_envs, device, seed
+        self.extra_transforms = tuple(extra_transforms)
 
     def __call__(self) -> TransformedEnv:
-        return make_env(self.env_cfg, num_envs=self.num_envs, device=self.device, seed=self.seed)
+        return make_env(
+            self.env_cfg,
+            num_envs=self.num_envs,
+            device=self.device,
+            seed=self.seed,
+            extra_transforms=self.extra_transforms,
+        )

@@ -24,6 +24,7 @@ grad_clip: 1.0             # gradient-norm clip per optimiser (null = off)
 uses_reference: true       # the trainer loads or trains a reference policy mu (ref=bc|td3bc)
 rule: drlr                 # a registered selection rule: drlr | drlr_per_sample | drlr_nearest | ibrl | ibrl_soft | none (drlr.selection.registry)
 bootstrap_rule: null       # the critic target's rule, if not the acting one (e.g. none: SAC's target while the selector acts); null = rule
+pi_episodes: 0.0           # fraction of training episodes pi acts alone (its own data in replay; docs/beyond-the-paper.md); 0 = the selector acts in all
 beta: 10.0                 # Boltzmann inverse temperature of ibrl_soft (IBRL, state tasks: 10)
 k: 5                       # drlr_nearest: number of nearest demo states per state
 metric: euclidean          # drlr_nearest distance: euclidean | mahalanobis (demo Gaussian)

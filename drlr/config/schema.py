@@ -259,6 +259,7 @@ class AlgoConfig(_Group):
     uses_reference: Bool() = None
     rule: RegisteredRule = None
     bootstrap_rule: RegisteredRule = None
+    pi_episodes: Float(0, 1, nullable=True, what=" (fraction of training episodes pi acts alone)") = None
     beta: Float(0) = None
     k: Size = None
     metric: Choice("euclidean", "mahalanobis") = None
@@ -373,6 +374,13 @@ def _rule_selection_needs_reference(cfg: Mapping[str, Any]) -> str | None:
     return None
 
 
+def _rule_pi_episodes(cfg: Mapping[str, Any]) -> str | None:
+    fraction = _get(cfg, "algo.pi_episodes") or 0
+    if fraction > 0 and (_get(cfg, "algo.rule") or "none") == "none":
+        return f"algo.pi_episodes={fraction} makes pi act alone in some episodes, and with algo.rule=none it acts alone in all: set algo.pi_episodes=0 or a selection rule"
+    return None
+
+
 def _rule_bc_anneal(cfg: Mapping[str, Any]) -> str | None:
     if _get(cfg, "algo.bc_anneal") == "selection" and _get(cfg, "algo.rule", "none") == "none":
         return "algo.bc_anneal=selection scales by the reference-selection fraction: it needs algo.rule other than none"
@@ -401,6 +409,7 @@ CROSS_KEY_RULES: tuple[Callable[[Mapping[str, Any]], str | None], ...] = (
     _rule_demos_in_critic,
     _rule_selection_needs_reference,
     _rule_bc_anneal,
+    _rule_pi_episodes,
     _rule_prefill_fits,
     _rule_workers,
 )

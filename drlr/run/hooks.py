@@ -28,6 +28,7 @@ from drlr.run.checkpoint import rng_untouched
 from drlr.run.hook_base import StatelessHook
 from drlr.run.interval_log import Weighted
 from drlr.run.updates import AlgorithmStepper
+from drlr.selection.pi_episodes import PI_EPISODE_KEY
 
 ACTING_KEYS = {
     "ref_selected": "acting/ref_selected",
@@ -122,6 +123,28 @@ def phase_shares(flat: TensorDictBase, width: int = PHASE_STEPS) -> dict[str, We
     return out
 
 
+def pi_episode_metrics(flat: TensorDictBase, success_on_termination: bool) -> dict[str, Weighted]:
+    """Training episodes pi acted alone (``algo.pi_episodes``, :mod:`drlr.selection.pi_episodes`)
+    that ended in a flat batch: ``train/pi_episode_return`` and ``train/pi_episode_success``, each
+    weighted by the number of such episodes; ``{}`` when none ended or the env has no flag."""
+    if PI_EPISODE_KEY not in flat.keys():
+        return {}
+    done = flat["next", "done"].reshape(-1)
+    ended = done & flat[PI_EPISODE_KEY].reshape(-1)
+    count = int(ended.sum())
+    if not count:
+        return {}
+    out = {
+        "train/pi_episode_return": Weighted(
+            flat["next", "episode_reward"].reshape(-1)[ended].mean(), count
+        )
+    }
+    success = ended_success(flat, ended, success_on_termination)
+    if success is not None:
+        out["train/pi_episode_success"] = Weighted(success.float().mean(), count)
+    return out
+
+
 class CollectionLogHook(TrainerHookBase):
     """Logs :func:`collection_metrics` (episode metrics weighted by the episodes that ended in
     the batch, acting metrics by its frames: :mod:`drlr.run.interval_log` averages them over the log
@@ -145,6 +168,7 @@ class CollectionLogHook(TrainerHookBase):
             ).items()
         }
         out.update(phase_shares(flat))
+        out.update(pi_episode_metrics(flat, self.success_on_termination))
         self._count_episodes(batch)
         trainer = self._trainer
         if self._frames0 is None:

@@ -71,6 +71,7 @@ from drlr.run.stop_signals import StopOnSignal
 from drlr.run.updates import AlgorithmStepper
 from drlr.run.worker_faults import is_worker_failure, watch_workers, worker_failure
 from drlr.selection import load_selector_values, refresh_selector, selector_values
+from drlr.selection.pi_episodes import training_transforms
 
 
 class TrainingRun:
@@ -219,6 +220,7 @@ class TrainingRun:
             num_envs=int(cfg.env.get("num_envs", 1)),
             seed=int(cfg.seed),
             device=str(self.env_device),
+            extra_transforms=training_transforms(cfg.algo),
         )
         self.collector = make_collector(
             plain(cfg.collector),

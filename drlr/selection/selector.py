@@ -13,6 +13,7 @@ from torchrl.modules import Actor
 
 from drlr import DrlrError
 from drlr.modules.tanh_gaussian import TanhGaussianHead
+from drlr.selection.pi_episodes import PI_EPISODE_KEY
 from drlr.selection.registry import DEMO_MEAN, DEMO_SIDES, NEAREST_DEMOS, NONE, STATE, get_rule
 from drlr.selection.rules import (
     ensemble_q,
@@ -47,6 +48,13 @@ def load_selector_values(policy: nn.Module, values: list[torch.Tensor] | None) -
     if values is not None and len(values) == len(selectors):
         for module, value in zip(selectors, values, strict=True):
             module.demo_value.copy_(value)
+
+
+def _pi_episode_rows(tensordict: TensorDictBase) -> torch.Tensor | None:
+    """The ``pi_episode`` flags of a step's rows (flat), or None where the env has no
+    :class:`~drlr.selection.pi_episodes.PiEpisodes` transform (evaluation envs, the default)."""
+    flags = tensordict.get(PI_EPISODE_KEY, None)
+    return None if flags is None else flags.reshape(-1)
 
 
 _PLAIN_MODULES = (TensorDictModule, Actor)  # exactly these classes: no exploration-type behaviour
@@ -211,15 +219,21 @@ class ActionSelector(TensorDictModuleBase):
             return self._q(obs, a_ref, heads)
         return None
 
-    def _select(self, obs, a_rl, q_rl, heads) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """``(use_ref, q_ref, action)`` of the rule. The ``drlr`` rules compare without mu's action
-        at ``obs``, so on a CPU it is computed only when some state takes it."""
+    def _select(
+        self, obs, a_rl, q_rl, heads, pi_rows: torch.Tensor | None = None
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """``(use_ref, q_ref, action)`` of the rule; rows of ``pi_rows`` (the training episodes pi
+        acts alone, :mod:`drlr.selection.pi_episodes`) take pi's action whatever the rule says.
+        The ``drlr`` rules compare without mu's action at ``obs``, so on a CPU it is computed only
+        when some state takes it."""
         greedy = exploration_type() not in (ExplorationType.RANDOM, None)
         a_ref = None if self.side in DEMO_SIDES else self._mu(obs)
         q_ref_side = self._reference_values(obs, a_ref, heads)
         use_ref, q_ref = select_reference(
             self.rule, q_rl, q_ref_side, beta=self.beta, greedy=greedy
         )
+        if pi_rows is not None:
+            use_ref = use_ref & ~pi_rows.reshape(use_ref.shape)
         if a_ref is None:
             if obs.device.type == "cpu" and not bool(use_ref.any()):
                 return use_ref, q_ref, a_rl
@@ -241,7 +255,9 @@ class ActionSelector(TensorDictModuleBase):
                 a_rl,
             )
         else:
-            use_ref, q_ref, action = self._select(obs, a_rl, q_rl, heads)
+            use_ref, q_ref, action = self._select(
+                obs, a_rl, q_rl, heads, _pi_episode_rows(tensordict)
+            )
         shape = tensordict.shape
         tensordict.set(self.action_key, action.reshape(*shape, action.shape[-1]))
         tensordict.set("ref_selected", use_ref.reshape(*shape, 1))
