@@ -114,12 +114,17 @@ def _replay(ckpt: Path) -> dict[str, object]:
     }
 
 
-def test_a_run_killed_three_times_ends_bitwise_identical(tmp_path):
+@pytest.mark.parametrize(
+    "options",
+    [[], ["algo.pi_episodes=0.5"]],  # pi_episodes: the episode's flag is in the carried tensordict
+    ids=["drlr", "pi_episodes"],
+)
+def test_a_run_killed_three_times_ends_bitwise_identical(tmp_path, options):
     straight, killed = tmp_path / "straight", tmp_path / "killed"
-    proc = _start([*RUN, f"run_dir={straight}"])
+    proc = _start([*RUN, *options, f"run_dir={straight}"])
     assert proc.wait(timeout=300) == 0, _stderr(proc)
 
-    errs = [_kill_after_a_new_checkpoint([*RUN, f"run_dir={killed}"], killed)]
+    errs = [_kill_after_a_new_checkpoint([*RUN, *options, f"run_dir={killed}"], killed)]
     kills = [checkpoint_frames(killed)]
     for _ in range(2):
         errs.append(_kill_after_a_new_checkpoint([f"resume={killed}"], killed))
