@@ -56,17 +56,9 @@
   - 2
 - task: open_drawer (sparse)
   method: sac
-  seed: 10
-  frames_left: 30000
-  source: /work/grid/paper-grid-plan/open_drawer_sparse-sac-10
-  cost:
-  - 1
-  - 2
-- task: open_drawer (sparse)
-  method: sac
   seed: 11
-  frames_left: 30000
-  source: /work/grid/paper-grid-plan/open_drawer_sparse-sac-11
+  frames_left: 18000
+  source: sweeps/grid-sac/open_drawer_sparse-11
   cost:
   - 1
   - 2
@@ -150,14 +142,6 @@
   cost:
   - 5
   - 5
-- task: open_drawer (dense)
-  method: ibrl_sac
-  seed: 10
-  frames_left: 30000
-  source: /work/grid/paper-grid-plan/open_drawer-ibrl_sac-10
-  cost:
-  - 1
-  - 2
 - task: open_drawer (dense)
   method: ibrl_sac
   seed: 11
