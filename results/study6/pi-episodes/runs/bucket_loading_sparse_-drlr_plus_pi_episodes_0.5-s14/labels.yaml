@@ -1,0 +1,4 @@
+task: bucket_loading (sparse)
+method: drlr_plus pi_episodes=0.5
+seed: 14
+complete: true
