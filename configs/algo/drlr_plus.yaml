@@ -4,8 +4,9 @@
 # the RL term scaled by 2.5 / mean|Q|). Everything else is configs/algo/drlr.yaml; algo=drlr stays
 # the paper's method. Measured in results/study6 (3 seeds, 30,000 frames): pi alone ended at success
 # 1.00 on the sparse drawer and 0.87 on bucket loading (DRLR: 0.00 and 0.13); pi held >= 0.8 over
-# its last three evaluations in 2 of 3 drawer seeds and 1 of 3 bucket seeds. The recommended
-# configuration for deploying pi alone; not yet confirmed at 50,000 frames over 5 seeds.
+# its last three evaluations in 2 of 3 drawer seeds and 1 of 3 bucket seeds. At 50,000 frames it
+# held the sparse drawer in 5 of 5 seeds and lost the bucket (below the reference in 3 of 3); with
+# pi_episodes=0.5 the bucket held in 4 of 5 seeds (results/study6/pi-episodes, drawer in progress).
 name: drlr_plus
 gamma: 0.99                # discount factor (paper Appendix table)
 tau: 0.005                 # target-critic soft-update rate per gradient step (authors' code)
