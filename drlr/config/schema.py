@@ -259,7 +259,9 @@ class AlgoConfig(_Group):
     uses_reference: Bool() = None
     rule: RegisteredRule = None
     bootstrap_rule: RegisteredRule = None
-    pi_episodes: Float(0, 1, nullable=True, what=" (fraction of training episodes pi acts alone)") = None
+    pi_episodes: Float(
+        0, 1, nullable=True, what=" (fraction of training episodes pi acts alone)"
+    ) = None
     beta: Float(0) = None
     k: Size = None
     metric: Choice("euclidean", "mahalanobis") = None
