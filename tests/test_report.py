@@ -180,6 +180,39 @@ def test_method_labels_keep_swept_algo_keys():
     assert method_label("drlr", label_overrides(common, cell)) == "drlr utd=5 bc_weight=1"
 
 
+@pytest.mark.parametrize(
+    "overrides, label",
+    [
+        ([], "drlr_plus"),
+        (["algo.pi_episodes=0.5"], "drlr_plus pi_episodes=0.5"),
+        (
+            ["algo.bc_weight=0", "algo.actor_net.hidden=[64,64]", "ref=td3bc", "ref.steps=100"],
+            "drlr_plus bc_weight=0 actor_net.hidden=[64, 64] ref=td3bc ref.steps=100",
+        ),
+    ],
+)
+def test_a_run_outside_a_sweep_is_labelled_by_what_differs_from_its_algo(
+    tmp_path, overrides, label
+):
+    """A plain `drlr train` run has no sweep record: its method label comes from its config."""
+    from omegaconf import OmegaConf
+
+    from drlr.config import compose
+    from drlr.report.runs import read_run
+
+    cfg = compose(["env=open_drawer_sparse", "algo=drlr_plus", "seed=13", *overrides])
+    OmegaConf.save(cfg, tmp_path / "config.yaml")
+    run = read_run(tmp_path)
+    assert (run.task, run.method, run.seed) == ("open_drawer (sparse)", label, 13)
+
+
+def test_a_run_of_an_algo_no_config_names_keeps_its_name(tmp_path):
+    (tmp_path / "config.yaml").write_text(yaml.safe_dump({"algo": {"name": "mine", "utd": 3}}))
+    from drlr.report.runs import read_run
+
+    assert read_run(tmp_path).method == "mine"
+
+
 def test_exported_runs_under_results_are_not_git_ignored():
     """A study's `runs/` export is committed with its report; only the top-level `runs/` is not."""
     import shutil

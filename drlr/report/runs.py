@@ -5,7 +5,8 @@ CSV logger (``metrics/scalars/<name>.csv``, rows ``frames,value``). Each run get
 
 - ``task``: ``env.name``, plus the reward kind where the env has one (``open_drawer (dense)``);
 - ``method``: ``algo.name``, plus the swept keys of its sweep cell other than env, algo and seed
-  (``drlr ref=td3bc``), so the variants of a study stay apart;
+  (``drlr ref=td3bc``), so the variants of a study stay apart; a run outside a sweep gets the keys
+  where its config differs from its algo's defaults (:mod:`drlr.report.run_overrides`);
 - ``seed``.
 
 :func:`export_run` copies a run's small files (config, labels, the scalar CSVs) into a results
@@ -30,6 +31,7 @@ import yaml
 
 from drlr import DrlrError
 from drlr.files.yaml_files import read_yaml
+from drlr.report.run_overrides import run_overrides
 from drlr.sweep.record import SWEEP_FILE, cell_state, checkpoint_frames, load_record
 
 LABELS_FILE = "labels.yaml"
@@ -131,7 +133,10 @@ def read_run(run_dir: Path, cell_overrides: Sequence[str] | None = None) -> Run:
         path=run_dir,
         task=labels.get("task") or task_label(config.get("env") or {}),
         method=labels.get("method")
-        or method_label(str((config.get("algo") or {}).get("name")), cell_overrides or ()),
+        or method_label(
+            str((config.get("algo") or {}).get("name")),
+            run_overrides(config) if cell_overrides is None else cell_overrides,
+        ),
         seed=int(labels.get("seed", config.get("seed", 0))),
         total_frames=total,
         config=config,
