@@ -183,11 +183,11 @@ def test_method_labels_keep_swept_algo_keys():
 @pytest.mark.parametrize(
     "overrides, label",
     [
-        ([], "drlr_plus"),
-        (["algo.pi_episodes=0.5"], "drlr_plus pi_episodes=0.5"),
+        ([], "drlr"),
+        (["algo.pi_episodes=0.5"], "drlr pi_episodes=0.5"),
         (
-            ["algo.bc_weight=0", "algo.actor_net.hidden=[64,64]", "ref=td3bc", "ref.steps=100"],
-            "drlr_plus bc_weight=0 actor_net.hidden=[64, 64] ref=td3bc ref.steps=100",
+            ["algo.bc_weight=2", "algo.actor_net.hidden=[64,64]", "ref=td3bc", "ref.steps=100"],
+            "drlr bc_weight=2 actor_net.hidden=[64, 64] ref=td3bc ref.steps=100",
         ),
     ],
 )
@@ -200,7 +200,7 @@ def test_a_run_outside_a_sweep_is_labelled_by_what_differs_from_its_algo(
     from drlr.config import compose
     from drlr.report.runs import read_run
 
-    cfg = compose(["env=open_drawer_sparse", "algo=drlr_plus", "seed=13", *overrides])
+    cfg = compose(["env=open_drawer_sparse", "algo=drlr", "seed=13", *overrides])
     OmegaConf.save(cfg, tmp_path / "config.yaml")
     run = read_run(tmp_path)
     assert (run.task, run.method, run.seed) == ("open_drawer (sparse)", label, 13)
