@@ -202,6 +202,7 @@ def test_actor_term_options_refuse_bad_values():
 
 
 def test_drlr_plus_is_drlr_with_the_study6_options():
+    """The named configuration of results/study6/pi-episodes: the paper's DRLR plus seven keys."""
     from drlr.config.compose import compose, plain
 
     options = {
@@ -211,6 +212,7 @@ def test_drlr_plus_is_drlr_with_the_study6_options():
         "bc_weight": 1.0,
         "bc_filter": "none",
         "q_normalize": 2.5,
+        "pi_episodes": 0.5,
     }
     plus = plain(compose(["algo=drlr_plus"]).algo)
     drlr = plain(compose(["algo=drlr", *(f"algo.{k}={v}" for k, v in options.items())]).algo)

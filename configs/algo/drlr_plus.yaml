@@ -1,12 +1,13 @@
-# drlr_plus (BEYOND THE PAPER, docs/beyond-the-paper.md): DRLR (Ours_SAC) whose RL policy pi starts
-# at the reference mu and is kept near it while the critic learns: pi's input standardised like mu's,
-# pi fitted to mu before RL, a critic warm-up, and TD3+BC's actor objective (plain BC on every row,
-# the RL term scaled by 2.5 / mean|Q|). Everything else is configs/algo/drlr.yaml; algo=drlr stays
-# the paper's method. Measured in results/study6 (3 seeds, 30,000 frames): pi alone ended at success
-# 1.00 on the sparse drawer and 0.87 on bucket loading (DRLR: 0.00 and 0.13); pi held >= 0.8 over
-# its last three evaluations in 2 of 3 drawer seeds and 1 of 3 bucket seeds. At 50,000 frames it
-# held the sparse drawer in 5 of 5 seeds and lost the bucket (below the reference in 3 of 3); with
-# pi_episodes=0.5 the bucket held in 4 of 5 seeds (results/study6/pi-episodes, drawer in progress).
+# drlr_plus (BEYOND THE PAPER, docs/beyond-the-paper.md): the recommended method to deploy pi alone.
+# DRLR (Ours_SAC) whose RL policy pi starts at the reference mu and is kept near it while the critic
+# learns: pi's input standardised like mu's, pi fitted to mu before RL, a critic warm-up, TD3+BC's
+# actor objective (plain BC on every row, the RL term scaled by 2.5 / mean|Q|), and half of the
+# training episodes acted by pi alone (pi_episodes: 0.5). Everything else is configs/algo/drlr.yaml;
+# algo=drlr stays the paper's method. Measured in results/study6/pi-episodes (5 seeds, 50,000 frames):
+# pi alone held success >= 0.8 over its last three evaluations in 4 of 5 seeds on both bucket loading
+# and the sparse drawer, and on 20 new initial states it was at or above the reference alone in 5 of
+# 5 seeds on both. Before pi_episodes was added (0.0: the runs labelled drlr_plus in results/study6,
+# confirm-50k and heldout), pi held the drawer in 5 of 5 and fell below the reference on the bucket.
 name: drlr_plus
 gamma: 0.99                # discount factor (paper Appendix table)
 tau: 0.005                 # target-critic soft-update rate per gradient step (authors' code)
@@ -32,7 +33,7 @@ grad_clip: 1.0             # gradient-norm clip per optimiser (authors' code)
 uses_reference: true       # the trainer loads or trains a reference policy mu (ref=bc|td3bc)
 rule: drlr                 # a registered selection rule: drlr | drlr_per_sample | drlr_nearest | ibrl | ibrl_soft | none (drlr.selection.registry)
 bootstrap_rule: null       # the critic target's rule, if not the acting one (e.g. none: SAC's target while the selector acts); null = rule
-pi_episodes: 0.0           # fraction of training episodes pi acts alone (its own data in replay; docs/beyond-the-paper.md); 0 = the selector acts in all
+pi_episodes: 0.5           # fraction of training episodes pi acts alone (its own data in replay; docs/beyond-the-paper.md); 0 = the selector acts in all (drlr_plus before 2026-12-22)
 beta: 10.0                 # Boltzmann inverse temperature of ibrl_soft
 k: 5                       # drlr_nearest: number of nearest demo states per state
 metric: euclidean          # drlr_nearest distance: euclidean | mahalanobis (demo Gaussian)

@@ -1,7 +1,7 @@
 """The overrides a plain ``drlr train`` run was started with, read back from its ``config.yaml``.
 
 A sweep records each cell's overrides; a run started by hand does not. So that such a run is
-labelled by what makes it a different method (``drlr_plus pi_episodes=0.5``, not ``drlr_plus``),
+labelled by what makes it a different method (``drlr_plus bc_weight=5``, not ``drlr_plus``),
 its ``algo`` and ``ref`` sections are compared with the defaults of the same algo and reference
 kind, composed afresh. Only keys present on both sides count: a key the code has added or removed
 since the run cannot say how the run was started.

@@ -1,0 +1,4 @@
+task: open_drawer (sparse)
+method: drlr_plus
+seed: 14
+complete: true

@@ -1,0 +1,4 @@
+task: open_drawer (sparse)
+method: drlr_plus pi_episodes=0.5
+seed: 14
+complete: true
