@@ -338,11 +338,16 @@ class BootstrapSelectionMixin:
                 has_target = torch.ones_like(is_demo)
             else:
                 a_star, has_target = demo_action, is_demo
+            # drawn whatever the filter, so that the random stream (and every run) is the same
             heads = random_heads(
                 self.target_qvalue_network_params.batch_size[0], self.num_min, obs.device
             )
-            better = self._target_q(obs, a_star, heads) > self._target_q(obs, pi.detach(), heads)
-            keep = (better if self.bc_filter == "q" else torch.ones_like(better)) & has_target
+            keep = has_target
+            if self.bc_filter == "q":  # "none" needs no critic value
+                better = self._target_q(obs, a_star, heads) > self._target_q(
+                    obs, pi.detach(), heads
+                )
+                keep = better & has_target
         err = (pi - a_star).pow(2).sum(-1)
         term = torch.where(keep, err, torch.zeros_like(err)).mean()
         scale = self.bc_weight
