@@ -56,7 +56,7 @@ def prepare_inputs(
         return {}
     folder = workdir / "inputs" / env
     folder.mkdir(parents=True, exist_ok=True)
-    shipped = shipped_demos(cfgs[0].env.name)
+    shipped = shipped_demos(cfgs[0].env.name, cfgs[0].env.get("reward"))
     inputs: dict[str, str] = {}
     if shipped is None:
         demos = record_random_demos(env, folder / "demos.npz", DEMO_ROWS, seed)

@@ -22,6 +22,7 @@ from drlr.data import (
     fingerprint,
     load_demos,
 )
+from drlr.data.demo_task import check_demo_rewards
 from drlr.envs import observation_layout
 from drlr.losses import Algorithm, BuildContext, make_algorithm
 from drlr.run.placement import CPU, place_algorithm, place_modules
@@ -35,12 +36,17 @@ def seed_everything(seed: int) -> None:
     torch.manual_seed(seed)
 
 
-def shipped_demos(env_name: str) -> Path | None:
-    """The demo dataset that ships with drlr for a task, if any."""
+def shipped_demos(env_name: str, reward: str | None = None) -> Path | None:
+    """The demo dataset that ships with drlr for a task, if any: ``demos/<name>_<reward>`` where
+    the task's reward kind has demos of its own (the sparse open drawer: the same 30 episodes as
+    ``demos/open_drawer``, recorded with the sparse reward), else ``demos/<name>``."""
     from importlib.resources import files
 
-    path = Path(str(files("drlr.envs"))) / "demos" / env_name
-    return path if path.exists() else None
+    root = Path(str(files("drlr.envs"))) / "demos"
+    for name in ([f"{env_name}_{reward}"] if isinstance(reward, str) else []) + [env_name]:
+        if (root / name).exists():
+            return root / name
+    return None
 
 
 def prefill_setting(cfg: DictConfig) -> int | str:
@@ -86,7 +92,7 @@ def needs_demos(cfg: DictConfig) -> bool:
 
 
 def resolve_demo_path(cfg: DictConfig) -> Path:
-    path = cfg.demos.path or shipped_demos(cfg.env.name)
+    path = cfg.demos.path or shipped_demos(cfg.env.name, cfg.env.get("reward"))
     if path is None:
         raise DrlrError(
             f"algo={cfg.algo.name} needs demonstrations and none ship for env={cfg.env.name}: "
@@ -95,17 +101,21 @@ def resolve_demo_path(cfg: DictConfig) -> Path:
     return Path(path)
 
 
-def load_run_demos(cfg: DictConfig, obs_dim: int, action_shape: Any):
+def load_run_demos(cfg: DictConfig, obs_dim: int, action_shape: Any, check_rewards: bool = False):
     """The run's demo transitions, or None when the algorithm needs none.
 
     ``action_shape``: the env's action spec (its box bounds the demo actions; ``demos.clip_actions``
-    clips instead of refusing) or a shape."""
+    clips instead of refusing) or a shape. ``check_rewards`` (training): demos of this task recorded
+    with another reward kind are refused (:func:`drlr.data.demo_task.check_demo_rewards`); loading
+    a trained agent (``drlr eval``, ``drlr export``) reads no reward and does not check."""
     if not needs_demos(cfg):
         return None
     layout = observation_layout(plain(cfg.env))  # how Dict demos are flattened, as the env
     clip = bool(cfg.demos.get("clip_actions", False))
     keys = cfg.demos.get("lerobot_state_keys")  # a LeRobot dataset's observation features
     path = resolve_demo_path(cfg)
+    if check_rewards:
+        check_demo_rewards(path, plain(cfg.env))
     return load_demos(path, (obs_dim,), action_shape, layout, clip, lerobot_state_keys=keys)
 
 

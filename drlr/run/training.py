@@ -118,7 +118,7 @@ class TrainingRun:
         if not on_cpu(self.action_spec.device):
             self.action_spec = self.action_spec.cpu()
         self.eval_env = cast_env(env, self.device)
-        self.demos = load_run_demos(cfg, self.obs_dim, self.action_spec)
+        self.demos = load_run_demos(cfg, self.obs_dim, self.action_spec, check_rewards=True)
         if not resume:
             self.run_dir.mkdir(parents=True, exist_ok=True)
             OmegaConf.save(cfg, self.run_dir / "config.yaml")
