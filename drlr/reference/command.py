@@ -11,6 +11,7 @@ from drlr import DrlrError
 from drlr.config import compose
 from drlr.config.compose import plain
 from drlr.data import fingerprint, load_demos
+from drlr.data.demo_task import check_demo_rewards
 from drlr.envs import make_env, observation_layout
 from drlr.files.output_files import check_output_file
 from drlr.reference.policy import save_reference, task_ref_config, train_reference
@@ -30,6 +31,8 @@ def train_reference_command(opts: dict[str, Any], overrides: list[str]) -> tuple
     env.close()
     layout = observation_layout(env_cfg)  # Dict demos are flattened as the env's observation
     clip = bool(opts.get("clip_actions"))
+    if ref_cfg["kind"] == "td3bc":  # learns from the demos' rewards; BC reads none
+        check_demo_rewards(opts["demos"], env_cfg)
     demos = load_demos(opts["demos"], (obs_dim,), action_spec, layout, clip, "clip_actions=true")
     module = train_reference(ref_cfg, demos, obs_dim, action_spec, seed=int(opts["seed"]))
     save_reference(out, module, ref_cfg, fingerprint(demos), obs_dim, action_spec)

@@ -354,6 +354,11 @@ def _read(path: Path) -> dict[str, Any]:
     return payload
 
 
+def trained_fingerprint(path: str | os.PathLike) -> str | None:
+    """The fingerprint of the demos a reference checkpoint was trained on (None if not recorded)."""
+    return _read(Path(path)).get("fingerprint")
+
+
 def load_reference(
     path: str | os.PathLike, obs_dim: int, action_spec: Bounded, fingerprint: str | None = None
 ) -> Actor:

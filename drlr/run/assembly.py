@@ -36,17 +36,22 @@ def seed_everything(seed: int) -> None:
     torch.manual_seed(seed)
 
 
-def shipped_demos(env_name: str, reward: str | None = None) -> Path | None:
-    """The demo dataset that ships with drlr for a task, if any: ``demos/<name>_<reward>`` where
-    the task's reward kind has demos of its own (the sparse open drawer: the same 30 episodes as
-    ``demos/open_drawer``, recorded with the sparse reward), else ``demos/<name>``."""
+def shipped_demo_folders(env_name: str, reward: str | None = None) -> list[Path]:
+    """The demo datasets that ship with drlr for a task, the run's own first:
+    ``demos/<name>_<reward>`` where the task's reward kind has demos of its own (the sparse open
+    drawer: the same 30 episodes as ``demos/open_drawer``, recorded with the sparse reward), then
+    ``demos/<name>``."""
     from importlib.resources import files
 
     root = Path(str(files("drlr.envs"))) / "demos"
-    for name in ([f"{env_name}_{reward}"] if isinstance(reward, str) else []) + [env_name]:
-        if (root / name).exists():
-            return root / name
-    return None
+    names = ([f"{env_name}_{reward}"] if isinstance(reward, str) else []) + [env_name]
+    return [root / name for name in names if (root / name).exists()]
+
+
+def shipped_demos(env_name: str, reward: str | None = None) -> Path | None:
+    """The demo dataset a run of this task trains on when ``demos.path`` is null, if any."""
+    folders = shipped_demo_folders(env_name, reward)
+    return folders[0] if folders else None
 
 
 def prefill_setting(cfg: DictConfig) -> int | str:
@@ -91,6 +96,17 @@ def needs_demos(cfg: DictConfig) -> bool:
     )
 
 
+def demo_rewards_used(cfg: DictConfig) -> bool:
+    """Whether a run learns from its demos' rewards: demo transitions in the online replay, demo
+    rows of the batches that train a loss (``demos_in_loss``, ``demos_in_critic``; otherwise they
+    are only the states of the comparison), or a TD3+BC reference trained at the start (a BC
+    reference reads actions only)."""
+    algo = cfg.algo
+    td3bc = algo.get("uses_reference", False) and cfg.ref.get("kind") == "td3bc"
+    rows_train = algo.get("demos_in_loss", False) or algo.get("demos_in_critic", False)
+    return bool(prefill_setting(cfg) or (algo.get("demo_batch_size", 0) and rows_train) or td3bc)
+
+
 def resolve_demo_path(cfg: DictConfig) -> Path:
     path = cfg.demos.path or shipped_demos(cfg.env.name, cfg.env.get("reward"))
     if path is None:
@@ -101,22 +117,36 @@ def resolve_demo_path(cfg: DictConfig) -> Path:
     return Path(path)
 
 
-def load_run_demos(cfg: DictConfig, obs_dim: int, action_shape: Any, check_rewards: bool = False):
+def load_run_demos(
+    cfg: DictConfig,
+    obs_dim: int,
+    action_shape: Any,
+    check_rewards: bool = False,
+    trained_on: str | None = None,
+):
     """The run's demo transitions, or None when the algorithm needs none.
 
     ``action_shape``: the env's action spec (its box bounds the demo actions; ``demos.clip_actions``
     clips instead of refusing) or a shape. ``check_rewards`` (training): demos of this task recorded
-    with another reward kind are refused (:func:`drlr.data.demo_task.check_demo_rewards`); loading
-    a trained agent (``drlr eval``, ``drlr export``) reads no reward and does not check."""
+    with another reward kind are refused (:func:`drlr.data.demo_task.check_demo_rewards`).
+    ``trained_on`` (loading a trained agent): the fingerprint of the demos its reference was trained
+    on; with ``demos.path`` null, the shipped dataset of that fingerprint is read, so that a run
+    from before a task shipped demos of its own reward kind still opens."""
     if not needs_demos(cfg):
         return None
     layout = observation_layout(plain(cfg.env))  # how Dict demos are flattened, as the env
     clip = bool(cfg.demos.get("clip_actions", False))
     keys = cfg.demos.get("lerobot_state_keys")  # a LeRobot dataset's observation features
-    path = resolve_demo_path(cfg)
-    if check_rewards:
-        check_demo_rewards(path, plain(cfg.env))
-    return load_demos(path, (obs_dim,), action_shape, layout, clip, lerobot_state_keys=keys)
+    paths = [resolve_demo_path(cfg)]
+    if trained_on and not cfg.demos.path:
+        paths += shipped_demo_folders(cfg.env.name, cfg.env.get("reward"))[1:]
+    for path in paths:
+        if check_rewards and demo_rewards_used(cfg):
+            check_demo_rewards(path, plain(cfg.env))
+        demos = load_demos(path, (obs_dim,), action_shape, layout, clip, lerobot_state_keys=keys)
+        if trained_on is None or fingerprint(demos) == trained_on:
+            break
+    return demos
 
 
 def run_reference(

@@ -38,7 +38,7 @@ def load_agent(
     env = make_env(plain(cfg.env))
     obs_dim, action_spec = env.observation_spec["observation"].shape[-1], env.action_spec_unbatched
     env.close()
-    demos = load_run_demos(cfg, obs_dim, action_spec)
+    demos = load_run_demos(cfg, obs_dim, action_spec, trained_on=_reference_demos(cfg, run_dir))
     algorithm = build_agent(
         cfg, run_dir, obs_dim, action_spec, demos, train_missing=False
     ).algorithm
@@ -46,6 +46,16 @@ def load_agent(
     algorithm.exploration_policy.load_state_dict(state["policy"])
     refresh_selector(algorithm.exploration_policy)  # the cached demo-side value of the new weights
     return algorithm, cfg, ckpt, state
+
+
+def _reference_demos(cfg: Any, run_dir: Path) -> str | None:
+    """The fingerprint of the demos the run's reference policy was trained on, if it has one."""
+    from drlr.reference.policy import trained_fingerprint
+
+    if not cfg.algo.get("uses_reference", False):
+        return None
+    path = Path(cfg.reference.checkpoint or run_dir / "reference.pt")
+    return trained_fingerprint(path) if path.is_file() else None
 
 
 def evaluate_checkpoint(
