@@ -1,0 +1,4 @@
+task: open_drawer (sparse)
+method: drlr_plus (dense-reward demos)
+seed: 11
+complete: true

@@ -1,0 +1,4 @@
+task: open_drawer (sparse)
+method: drlr_plus (sparse-reward demos)
+seed: 12
+complete: true
