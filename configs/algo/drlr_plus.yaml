@@ -6,8 +6,10 @@
 # algo=drlr stays the paper's method. Measured in results/study6/pi-episodes (5 seeds, 50,000 frames):
 # pi alone held success >= 0.8 over its last three evaluations in 4 of 5 seeds on both bucket loading
 # and the sparse drawer, and on 20 new initial states it was at or above the reference alone in 5 of
-# 5 seeds on both. Before pi_episodes was added (0.0: the runs labelled drlr_plus in results/study6,
-# confirm-50k and heldout), pi held the drawer in 5 of 5 and fell below the reference on the bucket.
+# 5 seeds on both. On the sparse drawer with its own sparse-reward demos (results/study6/sparse-demos)
+# pi held 1.0 over the last three evaluations in 5 of 5 seeds. Before pi_episodes was added (0.0: the
+# runs labelled drlr_plus in results/study6, confirm-50k and heldout), pi held the drawer in 5 of 5
+# and fell below the reference on the bucket.
 name: drlr_plus
 gamma: 0.99                # discount factor (paper Appendix table)
 tau: 0.005                 # target-critic soft-update rate per gradient step (authors' code)
