@@ -49,24 +49,8 @@
 - task: open_drawer (sparse)
   method: ibrl_sac
   seed: 12
-  frames_left: 15000
-  source: /work/grid/paper-grid-2/open_drawer_sparse-ibrl_sac-12
-  cost:
-  - 1
-  - 2
-- task: open_drawer (sparse)
-  method: sac
-  seed: 11
-  frames_left: 18000
-  source: sweeps/grid-sac/open_drawer_sparse-11
-  cost:
-  - 1
-  - 2
-- task: open_drawer (sparse)
-  method: sac
-  seed: 12
   frames_left: 30000
-  source: /work/grid/paper-grid-plan/open_drawer_sparse-sac-12
+  source: /work/grid/paper-grid-2/open_drawer_sparse-ibrl_sac-12
   cost:
   - 1
   - 2

@@ -42,6 +42,8 @@ algo:
   grad_clip: 1.0
   uses_reference: true
   rule: drlr
+  bootstrap_rule: null
+  pi_episodes: 0.0
   beta: 10.0
   k: 5
   metric: euclidean
@@ -50,6 +52,14 @@ algo:
   bc_weight: 0.0
   bc_anneal: none
   demos_in_critic: false
+  obs_norm: none
+  pretrain_steps: 0
+  pretrain_target: null
+  pretrain_noise: null
+  critic_warmup_steps: 0
+  bc_filter: q
+  q_normalize: 0.0
+  bc_target: reference
   actor_net:
     hidden:
     - 256
@@ -93,15 +103,17 @@ ref:
 seed: 10
 total_frames: 30000
 init_random_frames: null
-run_dir: /work/grid/paper-grid/open_drawer_sparse-10
+run_dir: sweeps/grid-drlr-sparse/10
 resume: null
 log_interval: 1000
 progress: false
 threads: 1
+device: auto
 demos:
   path: null
   prefill_replay: null
   clip_actions: false
+  lerobot_state_keys: null
 reference:
   checkpoint: null
   eval_episodes: 5

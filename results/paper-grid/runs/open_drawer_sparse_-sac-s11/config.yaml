@@ -79,15 +79,17 @@ ref:
 seed: 11
 total_frames: 30000
 init_random_frames: null
-run_dir: sweeps/grid-sac/open_drawer_sparse-11
+run_dir: sweeps/grid-sac-sparse/11
 resume: null
 log_interval: 1000
 progress: false
 threads: 1
+device: auto
 demos:
   path: null
   prefill_replay: null
   clip_actions: false
+  lerobot_state_keys: null
 reference:
   checkpoint: null
   eval_episodes: 5

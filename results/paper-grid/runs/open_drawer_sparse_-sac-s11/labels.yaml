@@ -1,4 +1,4 @@
 task: open_drawer (sparse)
 method: sac
 seed: 11
-complete: false
+complete: true
