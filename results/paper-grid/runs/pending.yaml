@@ -46,38 +46,6 @@
   cost:
   - 5
   - 5
-- task: open_drawer (sparse)
-  method: ibrl_sac
-  seed: 12
-  frames_left: 30000
-  source: /work/grid/paper-grid-2/open_drawer_sparse-ibrl_sac-12
-  cost:
-  - 1
-  - 2
-- task: open_drawer (dense)
-  method: drlr
-  seed: 10
-  frames_left: 30000
-  source: /work/grid/paper-grid-plan/open_drawer-drlr-10
-  cost:
-  - 1
-  - 2
-- task: open_drawer (dense)
-  method: drlr
-  seed: 11
-  frames_left: 30000
-  source: /work/grid/paper-grid-plan/open_drawer-drlr-11
-  cost:
-  - 1
-  - 2
-- task: open_drawer (dense)
-  method: drlr
-  seed: 12
-  frames_left: 30000
-  source: /work/grid/paper-grid-plan/open_drawer-drlr-12
-  cost:
-  - 1
-  - 2
 - task: open_drawer (dense)
   method: drlr_td3
   seed: 10
@@ -139,22 +107,6 @@
   seed: 12
   frames_left: 30000
   source: /work/grid/paper-grid-plan/open_drawer-ibrl_sac-12
-  cost:
-  - 1
-  - 2
-- task: open_drawer (dense)
-  method: sac
-  seed: 10
-  frames_left: 30000
-  source: /work/grid/paper-grid-plan/open_drawer-sac-10
-  cost:
-  - 1
-  - 2
-- task: open_drawer (dense)
-  method: sac
-  seed: 11
-  frames_left: 30000
-  source: /work/grid/paper-grid-plan/open_drawer-sac-11
   cost:
   - 1
   - 2
