@@ -110,14 +110,6 @@
   cost:
   - 1
   - 2
-- task: open_drawer (dense)
-  method: sac
-  seed: 12
-  frames_left: 30000
-  source: /work/grid/paper-grid-plan/open_drawer-sac-12
-  cost:
-  - 1
-  - 2
 - task: bucket_loading (sparse)
   method: drlr_td3
   seed: 10
@@ -187,14 +179,6 @@
   seed: 12
   frames_left: 30000
   source: /work/grid/paper-grid-plan/bucket_loading-ibrl_sac-12
-  cost:
-  - 1
-  - 2
-- task: bucket_loading (sparse)
-  method: sac
-  seed: 10
-  frames_left: 30000
-  source: /work/grid/paper-grid-plan/bucket_loading-sac-10
   cost:
   - 1
   - 2
