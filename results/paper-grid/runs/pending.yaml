@@ -182,19 +182,3 @@
   cost:
   - 1
   - 2
-- task: bucket_loading (sparse)
-  method: sac
-  seed: 11
-  frames_left: 30000
-  source: /work/grid/paper-grid-plan/bucket_loading-sac-11
-  cost:
-  - 1
-  - 2
-- task: bucket_loading (sparse)
-  method: sac
-  seed: 12
-  frames_left: 30000
-  source: /work/grid/paper-grid-plan/bucket_loading-sac-12
-  cost:
-  - 1
-  - 2
