@@ -96,14 +96,6 @@
   - 5
 - task: open_drawer (dense)
   method: ibrl_sac
-  seed: 11
-  frames_left: 30000
-  source: /work/grid/paper-grid-plan/open_drawer-ibrl_sac-11
-  cost:
-  - 1
-  - 2
-- task: open_drawer (dense)
-  method: ibrl_sac
   seed: 12
   frames_left: 30000
   source: /work/grid/paper-grid-plan/open_drawer-ibrl_sac-12
@@ -163,14 +155,6 @@
   seed: 10
   frames_left: 30000
   source: /work/grid/paper-grid-plan/bucket_loading-ibrl_sac-10
-  cost:
-  - 1
-  - 2
-- task: bucket_loading (sparse)
-  method: ibrl_sac
-  seed: 11
-  frames_left: 30000
-  source: /work/grid/paper-grid-plan/bucket_loading-ibrl_sac-11
   cost:
   - 1
   - 2

@@ -43,6 +43,7 @@ algo:
   uses_reference: true
   rule: ibrl
   bootstrap_rule: null
+  pi_episodes: 0.0
   beta: 10.0
   k: 5
   metric: euclidean
@@ -58,6 +59,7 @@ algo:
   critic_warmup_steps: 0
   bc_filter: q
   q_normalize: 0.0
+  bc_target: reference
   actor_net:
     hidden:
     - 256
@@ -101,15 +103,17 @@ ref:
 seed: 11
 total_frames: 30000
 init_random_frames: null
-run_dir: sweeps/grid-ibrl_sac/open_drawer-11
+run_dir: sweeps/grid-ibrl_sac-dense/11
 resume: null
 log_interval: 1000
 progress: false
 threads: 1
+device: auto
 demos:
   path: null
   prefill_replay: null
   clip_actions: false
+  lerobot_state_keys: null
 reference:
   checkpoint: null
   eval_episodes: 5

@@ -1,4 +1,4 @@
 task: open_drawer (dense)
 method: ibrl_sac
 seed: 11
-complete: false
+complete: true
