@@ -94,14 +94,6 @@
   cost:
   - 5
   - 5
-- task: open_drawer (dense)
-  method: ibrl_sac
-  seed: 12
-  frames_left: 30000
-  source: /work/grid/paper-grid-plan/open_drawer-ibrl_sac-12
-  cost:
-  - 1
-  - 2
 - task: bucket_loading (sparse)
   method: drlr_td3
   seed: 10
@@ -155,14 +147,6 @@
   seed: 10
   frames_left: 30000
   source: /work/grid/paper-grid-plan/bucket_loading-ibrl_sac-10
-  cost:
-  - 1
-  - 2
-- task: bucket_loading (sparse)
-  method: ibrl_sac
-  seed: 12
-  frames_left: 30000
-  source: /work/grid/paper-grid-plan/bucket_loading-ibrl_sac-12
   cost:
   - 1
   - 2
