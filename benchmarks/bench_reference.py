@@ -8,6 +8,10 @@ setting, open drawer over 10 episodes. Run::
 
     python benchmarks/bench_reference.py --env bucket_loading --seeds 0 10 11 12
     python benchmarks/bench_reference.py --variant ens1 ref.ensemble=1 --variant td3bc ref=td3bc
+    python benchmarks/bench_reference.py --env open_drawer_sparse --demos demos/mixed50 \
+        --variant bc --variant td3bc ref=td3bc --variant td3bc-ens5 ref=td3bc ref.ensemble=5
+
+(``--demos``: a dataset recorded on the task, e.g. study 2's demo sets; TD3+BC learns from its rewards.)
 """
 
 from __future__ import annotations
@@ -24,7 +28,7 @@ from drlr.reference.policy import task_ref_config, train_reference
 from drlr.run.assembly import shipped_demos
 from drlr.run.reference_eval import reference_metrics
 
-EPISODES = {"bucket_loading": 20, "open_drawer": 10}
+EPISODES = {"bucket_loading": 20, "open_drawer": 10, "open_drawer_sparse": 10}
 ENV_OVERRIDES = {"bucket_loading": ["env.setting=sand"]}
 
 
@@ -33,7 +37,8 @@ def measure(env_name: str, overrides: list[str], seed: int, episodes: int, demos
     cfg = compose([f"env={env_name}", *ENV_OVERRIDES.get(env_name, []), *overrides])
     env = make_env(plain(cfg.env), seed=seed + 10_000)
     obs_dim, spec = env.observation_spec["observation"].shape[-1], env.action_spec_unbatched
-    demos = load_demos(demos_path or shipped_demos(env_name), (obs_dim,), tuple(spec.shape))
+    demos_path = demos_path or shipped_demos(cfg.env.name, cfg.env.get("reward"))
+    demos = load_demos(demos_path, (obs_dim,), tuple(spec.shape))
     t0 = time.perf_counter()
     mu = train_reference(
         task_ref_config(plain(cfg.ref), plain(cfg.env)), demos, obs_dim, spec, seed=seed
