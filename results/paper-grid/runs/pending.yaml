@@ -1,24 +1,8 @@
 - task: open_drawer (sparse)
   method: drlr_td3
-  seed: 11
-  frames_left: 30000
-  source: /work/grid/paper-grid-plan/open_drawer_sparse-drlr_td3-11
-  cost:
-  - 5
-  - 5
-- task: open_drawer (sparse)
-  method: drlr_td3
   seed: 12
   frames_left: 30000
   source: /work/grid/paper-grid-plan/open_drawer_sparse-drlr_td3-12
-  cost:
-  - 5
-  - 5
-- task: open_drawer (sparse)
-  method: ibrl
-  seed: 11
-  frames_left: 30000
-  source: /work/grid/paper-grid-plan/open_drawer_sparse-ibrl-11
   cost:
   - 5
   - 5
