@@ -110,11 +110,3 @@
   cost:
   - 5
   - 5
-- task: bucket_loading (sparse)
-  method: ibrl_sac
-  seed: 10
-  frames_left: 30000
-  source: /work/grid/paper-grid-plan/bucket_loading-ibrl_sac-10
-  cost:
-  - 1
-  - 2
