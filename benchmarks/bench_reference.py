@@ -11,7 +11,8 @@ setting, open drawer over 10 episodes. Run::
     python benchmarks/bench_reference.py --env open_drawer_sparse --demos demos/mixed50 \
         --variant bc --variant td3bc ref=td3bc --variant td3bc-ens5 ref=td3bc ref.ensemble=5
 
-(``--demos``: a dataset recorded on the task, e.g. study 2's demo sets; TD3+BC learns from its rewards.)
+(``--demos``: a dataset recorded on the task, e.g. study 2's demo sets, read and checked as ``drlr train``
+reads ``demos.path``; TD3+BC learns from its rewards.)
 """
 
 from __future__ import annotations
@@ -22,10 +23,9 @@ import time
 import torch
 
 from drlr.config import compose, plain
-from drlr.data import load_demos
 from drlr.envs import make_env
 from drlr.reference.policy import task_ref_config, train_reference
-from drlr.run.assembly import shipped_demos
+from drlr.run.assembly import load_run_demos
 from drlr.run.reference_eval import reference_metrics
 
 EPISODES = {"bucket_loading": 20, "open_drawer": 10, "open_drawer_sparse": 10}
@@ -34,11 +34,11 @@ ENV_OVERRIDES = {"bucket_loading": ["env.setting=sand"]}
 
 def measure(env_name: str, overrides: list[str], seed: int, episodes: int, demos_path) -> dict:
     """Train one reference (seed) and evaluate it alone on a seeded eval env (seed + 10,000, as a run)."""
-    cfg = compose([f"env={env_name}", *ENV_OVERRIDES.get(env_name, []), *overrides])
+    demos_override = [f"demos.path={demos_path}"] if demos_path else []
+    cfg = compose([f"env={env_name}", *ENV_OVERRIDES.get(env_name, []), *demos_override, *overrides])
     env = make_env(plain(cfg.env), seed=seed + 10_000)
     obs_dim, spec = env.observation_spec["observation"].shape[-1], env.action_spec_unbatched
-    demos_path = demos_path or shipped_demos(cfg.env.name, cfg.env.get("reward"))
-    demos = load_demos(demos_path, (obs_dim,), tuple(spec.shape))
+    demos = load_run_demos(cfg, obs_dim, spec, check_rewards=True)  # as `drlr train` reads them
     t0 = time.perf_counter()
     mu = train_reference(
         task_ref_config(plain(cfg.ref), plain(cfg.env)), demos, obs_dim, spec, seed=seed
