@@ -7,7 +7,13 @@ from torchrl.data import Bounded
 
 from drlr import DrlrError
 from drlr.data import fingerprint, transitions
-from drlr.reference.policy import load_reference, save_reference, train_reference
+from drlr.reference.policy import (
+    build_reference,
+    load_reference,
+    save_reference,
+    td3bc_critic,
+    train_reference,
+)
 
 SPEC = Bounded(-torch.ones(2), torch.ones(2), (2,))
 FAST = {"steps": 300, "lr": 3e-3, "batch_size": 128, "gamma": 0.5, "net": {"hidden": [32, 32]}}
@@ -57,6 +63,20 @@ def test_td3bc_uses_alpha_2_5_not_plain_bc():
     td3bc = train_reference(cfg, demos, 3, SPEC, seed=0)
     obs = TensorDict({"observation": demos["observation"]}, [demos.shape[0]])
     assert not torch.allclose(bc_like(obs.clone())["action"], td3bc(obs.clone())["action"])
+
+
+def test_td3bc_critic_sees_the_states_standardised_as_the_actor_does():
+    demos = linear_expert_demos()
+    actor = build_reference({"kind": "td3bc", "net": FAST["net"]}, 3, SPEC)
+    states = 0.01 * demos["observation"] + 3.0  # narrow, off-centre states, like the drawer's
+    actor.module[0].fit(states)
+    critic = td3bc_critic(actor, 3, SPEC, FAST)
+    td = TensorDict({"observation": states, "action": demos["action"]}, [demos.shape[0]])
+    standardised = (states - states.mean(0)) / states.std(0)
+    q_net = critic.module.net
+    expected = q_net(standardised, demos["action"])
+    torch.testing.assert_close(critic(td)["state_action_value"], expected)
+    assert float(standardised.std(0).min()) > 0.99  # the net sees unit-variance states
 
 
 def test_checkpoint_round_trip_and_mismatches(tmp_path):

@@ -5,7 +5,7 @@ steps: 5000                # critic gradient steps
 lr: 3.0e-4                 # Adam learning rate (actor and critic)
 batch_size: 256            # demo transitions per step (all of them when fewer)
 weight_decay: 0.0          # decoupled weight decay (AdamW); 0 = Adam
-normalize_obs: true        # standardise observations with the demo mean / std
+normalize_obs: true        # standardise observations with the demo mean / std (actor and critic)
 val_episodes: 0            # hold out this many whole demo episodes (not trained on; no early stopping for TD3+BC)
 ensemble: 1                # members trained independently; mu = their mean
 alpha: 2.5                 # TD3+BC's alpha (2.5 as published; 0 would be plain BC)

@@ -151,7 +151,27 @@ def make_deterministic_actor(
     return Actor(net, in_keys=[OBSERVATION_KEY], spec=action_spec)
 
 
-def make_critic(obs_dim: int, action_dim: int, cfg: NetConfig | None = None) -> ValueOperator:
-    """Q(s, a) -> ``state_action_value`` (shape ``[..., 1]``)."""
+class ObservationFirst(nn.Module):
+    """Q's network on (layer(s), a): ``layer`` (a :class:`~drlr.modules.standardize.Standardize`)
+    sees the observation only, never the action."""
+
+    def __init__(self, layer: nn.Module, net: nn.Module) -> None:
+        super().__init__()
+        self.layer, self.net = layer, net
+
+    def forward(self, observation: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        return self.net(self.layer(observation), action)
+
+
+def make_critic(
+    obs_dim: int,
+    action_dim: int,
+    cfg: NetConfig | None = None,
+    input_layer: nn.Module | None = None,
+) -> ValueOperator:
+    """Q(s, a) -> ``state_action_value`` (shape ``[..., 1]``); ``input_layer`` applied to s first."""
     cfg = cfg or NetConfig()
-    return ValueOperator(mlp(obs_dim + action_dim, 1, cfg), in_keys=[OBSERVATION_KEY, "action"])
+    net = mlp(obs_dim + action_dim, 1, cfg)
+    if input_layer is not None:
+        net = ObservationFirst(input_layer, net)
+    return ValueOperator(net, in_keys=[OBSERVATION_KEY, "action"])

@@ -3,7 +3,8 @@
 - ``bc``: behaviour cloning, min E_D ||mu(s) - a||^2 (the paper's L_BC);
 - ``td3bc``: TD3+BC (Fujimoto & Gu 2021) through TorchRL's ``TD3BCLoss``: actor loss
   -lambda Q(s, mu(s)) + (mu(s) - a)^2 with lambda = alpha / mean|Q| and alpha = 2.5 (the authors'
-  latest code has alpha = 0 by accident, which is plain BC: not copied here).
+  latest code has alpha = 0 by accident, which is plain BC: not copied here). As in TD3+BC, the
+  actor and the critic both see states standardised with the demo statistics.
 
 ``train_reference(ref_cfg, demos, obs_dim, action_spec, seed)`` returns a frozen deterministic actor
 (reads ``observation``, writes ``action``). A checkpoint stores the weights, the ref config, the
@@ -171,8 +172,22 @@ def fit_bc(
     return best
 
 
+def td3bc_critic(actor: Actor, obs_dim: int, action_spec: Bounded, ref_cfg: Mapping[str, Any]):
+    """TD3+BC's Q(s, a), its states standardised with the actor's demo statistics.
+
+    Fujimoto & Gu normalise the dataset's states, so the critic and the actor both see
+    standardised states. Demo states vary little (std 0.01-0.1 per entry on the drawer) beside
+    actions in [-1, 1]: on raw states the critic would resolve actions far better than states.
+    """
+    layer = Standardize(obs_dim)
+    layer.load_state_dict(actor.module[0].state_dict())
+    return make_critic(
+        obs_dim, action_spec.shape[-1], net_config(ref_cfg.get("critic_net")), input_layer=layer
+    )
+
+
 def _fit_td3bc(actor, demos, obs_dim, action_spec, ref_cfg, gen) -> None:
-    critic = make_critic(obs_dim, action_spec.shape[-1], net_config(ref_cfg.get("critic_net")))
+    critic = td3bc_critic(actor, obs_dim, action_spec, ref_cfg)
     loss = TD3BCLoss(
         actor,
         critic,
