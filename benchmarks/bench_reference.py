@@ -44,13 +44,27 @@ def measure(env_name: str, overrides: list[str], seed: int, episodes: int, demos
         task_ref_config(plain(cfg.ref), plain(cfg.env)), demos, obs_dim, spec, seed=seed
     )
     train_s = time.perf_counter() - t0
+    fit = demo_fit(mu, demos)
     try:
         metrics = reference_metrics(
             mu, env, episodes, bool(cfg.env.get("success_on_termination", False))
         )
     finally:
         env.close()
-    return {**metrics, "train_s": train_s, "fit": getattr(mu, "fit_report", [])}
+    return {**metrics, **fit, "train_s": train_s, "fit": getattr(mu, "fit_report", [])}
+
+
+def demo_fit(mu, demos) -> dict:
+    """How far mu's action is from the demo action on the demo states: the mean squared error and
+    the largest per-entry mean offset (a bias that the drawer's accumulating joint targets integrate)."""
+    with torch.no_grad():
+        err = mu(demos.select("observation").clone())["action"] - demos["action"]
+    bias = err.mean(0).abs()
+    return {
+        "ref/demo_mse": float(err.pow(2).mean()),
+        "ref/demo_bias": float(bias.max()),
+        "ref/demo_bias_entry": int(bias.argmax()),
+    }
 
 
 def main() -> None:
@@ -77,7 +91,7 @@ def main() -> None:
             m = measure(args.env, overrides, seed, episodes, args.demos)
             rates.append(m.get("ref/success", float("nan")))
             extra = "  ".join(
-                f"{k[4:]} {v:.3f}"
+                f"{k[4:]} {v:.3f}" if isinstance(v, float) else f"{k[4:]} {v}"
                 for k, v in m.items()
                 if k.startswith("ref/") and k != "ref/success"
             )

@@ -140,8 +140,9 @@ def load_run_demos(
     paths = [resolve_demo_path(cfg)]
     if trained_on and not cfg.demos.path:
         paths += shipped_demo_folders(cfg.env.name, cfg.env.get("reward"))[1:]
+    check_rewards = check_rewards and demo_rewards_used(cfg)
     for path in paths:
-        if check_rewards and demo_rewards_used(cfg):
+        if check_rewards:
             check_demo_rewards(path, plain(cfg.env))
         demos = load_demos(path, (obs_dim,), action_shape, layout, clip, lerobot_state_keys=keys)
         if trained_on is None or fingerprint(demos) == trained_on:
