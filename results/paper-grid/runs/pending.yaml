@@ -1,19 +1,3 @@
-- task: open_drawer (sparse)
-  method: drlr_td3
-  seed: 12
-  frames_left: 30000
-  source: /work/grid/paper-grid-plan/open_drawer_sparse-drlr_td3-12
-  cost:
-  - 5
-  - 5
-- task: open_drawer (sparse)
-  method: ibrl
-  seed: 12
-  frames_left: 30000
-  source: /work/grid/paper-grid-plan/open_drawer_sparse-ibrl-12
-  cost:
-  - 5
-  - 5
 - task: open_drawer (dense)
   method: drlr_td3
   seed: 10
