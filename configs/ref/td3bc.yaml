@@ -1,7 +1,14 @@
 # TD3+BC reference policy mu (Fujimoto & Gu 2021): offline RL on the demo transitions, actor loss
-# -lambda Q(s, mu(s)) + (mu(s) - a)^2 with lambda = alpha / mean|Q|; robust to degraded demos.
+# -lambda Q(s, mu(s)) + (mu(s) - a)^2 with lambda = alpha / mean|Q|.
+#
+# It needs many steps: its critic learns the drawer's values slowly (the authors' drawer references
+# trained 50,000-87,500 steps, their mean Q still rising at 50,000). On the sparse drawer with the
+# "50 % demo" set (half random actions, results/study2), seed 10, 10 episodes alone: 0.90 success
+# at 50,000 steps (about 13 minutes on one core), 0.00 at 5,000, where BC scores 0.10. With
+# near-deterministic demos (the shipped noisy ones) it failed at both (0.00; BC 1.00): the critic
+# has one action per state and its action gradient offsets mu's actions (results/study2).
 kind: td3bc                # bc | td3bc
-steps: 5000                # critic gradient steps
+steps: 50000               # critic gradient steps (the actor's: steps / actor_update_interval)
 lr: 3.0e-4                 # Adam learning rate (actor and critic)
 batch_size: 256            # demo transitions per step (all of them when fewer)
 weight_decay: 0.0          # decoupled weight decay (AdamW); 0 = Adam
