@@ -13,7 +13,8 @@ import pytest
 
 from drlr import DrlrError
 from drlr.bench import FLOORS, PARTS, LoopProbe, floor_of, format_tables, make_plan, summarise
-from drlr.bench.plan import floor_job
+from drlr.bench.overrides import algo_overrides
+from drlr.bench.plan import drlr_job, floor_job
 from drlr.cli import main
 from drlr.losses import ALGORITHMS
 
@@ -158,3 +159,57 @@ def test_probe_counts_nested_parts_as_self_time():
     probe.exit()
     assert probe.total["acting"] == pytest.approx(0.03, abs=0.005)
     assert probe.total["collector"] == pytest.approx(0.03, abs=0.005)
+
+
+def test_an_algo_variant_is_timed_with_its_settings_against_the_algos_floor(tmp_path):
+    """``algos=drlr,drlr:rule=...`` times two settings of one algo side by side: the variant's
+    run gets its settings as ``algo.*`` overrides and is divided by the algo's floor."""
+    variant = "drlr:rule=drlr_nearest:metric=mahalanobis"
+    opts = {"env": "open_drawer", "algos": f"drlr,{variant}", "frames": 200, "rounds": 1}
+    plan = make_plan(
+        {**opts, "warmup": None, "cores": None, "seed": 0, "ref_steps": None}, tmp_path
+    )
+    assert plan.algos == ["drlr", variant] and floor_of(variant) == "floor_drlr"
+    job = drlr_job(plan, "open_drawer", variant, {"reference": "/ref.pt"})
+    spec = json.loads(job.command[-1])
+    assert job.program == variant
+    assert spec["overrides"][1:4] == [
+        "algo=drlr",
+        "algo.rule=drlr_nearest",
+        "algo.metric=mahalanobis",
+    ]
+    assert "reference.checkpoint=/ref.pt" in spec["overrides"]
+    assert ":" not in spec["run_root"] and "=" not in spec["run_root"]
+    assert (
+        algo_overrides("drlr:+critic_net.layer_norm=true")[1] == "+algo.critic_net.layer_norm=true"
+    )
+    rows = {
+        r["program"]: r
+        for r in summarise(
+            [
+                {
+                    "env": "e",
+                    "program": p,
+                    "steps_per_s": v,
+                    "cpu_ms_per_step": 10.0,
+                    "parts_ms": {},
+                }
+                for p, v in (("floor_drlr", 100.0), (variant, 40.0))
+            ]
+        )
+    }
+    assert rows[variant]["vs_floor"] == pytest.approx(0.4)
+
+
+@pytest.mark.parametrize(
+    "program, message",
+    [
+        ("drlr:rule", "is not an algo or a variant of one"),
+        ("drlr:rule=bogus", "algo.rule='bogus': expected one of"),
+        ("drlr:nokey=1", "unknown config key 'algo.nokey'"),
+    ],
+)
+def test_bench_rejects_a_bad_algo_variant_in_one_line(program, message, capsys):
+    assert main(["bench", f"algos={program}"]) == 2
+    err = capsys.readouterr().err
+    assert message in err and len(err.strip().splitlines()) == 1

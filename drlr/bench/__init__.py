@@ -15,7 +15,8 @@ The programs, per env:
   (:mod:`drlr.bench.floors.sac`), ``floor_drlr`` (:mod:`drlr.bench.floors.drlr`: SAC plus
   DRLR's comparison and bootstrap), ``floor_td3`` and ``floor_ibrl``
   (:mod:`drlr.bench.floors.td3`, the latter with IBRL's work for a frozen reference policy);
-- drlr's own loop (:class:`drlr.run.training.TrainingRun`) for each algo: ``logger=csv``, no
+- drlr's own loop (:class:`drlr.run.training.TrainingRun`) for each algo, or each variant of
+  one (``drlr:rule=drlr_per_sample``: :func:`~drlr.bench.overrides.algo_overrides`): ``logger=csv``, no
   evaluation, checkpoint or progress bar; ``init_random_frames`` is one collector batch, then
   ``warmup`` frames with updates, then the timed ``frames`` (collection + updates, every hook
   included).

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -12,7 +13,13 @@ from typing import Any
 from drlr import DrlrError
 from drlr.bench.families import FLOORS, floor_of
 from drlr.bench.inputs import prepare_inputs
-from drlr.bench.overrides import as_list, compose_for, env_overrides, replay_capacity
+from drlr.bench.overrides import (
+    algo_overrides,
+    as_list,
+    compose_for,
+    env_overrides,
+    replay_capacity,
+)
 from drlr.run.placement import resolve_device
 
 DEFAULTS: dict[str, Any] = {
@@ -139,7 +146,7 @@ def drlr_job(plan: Plan, env: str, algo: str, inputs: dict[str, str]) -> Job:
     total = plan.batch + plan.warmup + plan.frames
     overrides = [
         *env_overrides(env),
-        f"algo={algo}",
+        *algo_overrides(algo),
         "logger=csv",
         "collector=single",
         f"collector.frames_per_batch={plan.batch}",
@@ -159,7 +166,7 @@ def drlr_job(plan: Plan, env: str, algo: str, inputs: dict[str, str]) -> Job:
         overrides.append(f"reference.checkpoint={inputs['reference']}")
     spec = {
         "overrides": overrides,
-        "run_root": str(plan.workdir / "runs" / f"{env}-{algo}"),
+        "run_root": str(plan.workdir / "runs" / re.sub(r"[^\w.-]+", "_", f"{env}-{algo}")),
         "start": plan.batch + plan.warmup,
         "stop": total,
     }
