@@ -210,6 +210,7 @@ class DemosConfig(_Group):
 
 class ReferenceConfig(_Group):
     checkpoint: Str(nullable=True) = None
+    cache_dir: Str(nullable=True) = None
     eval_episodes: Count = None
 
 
