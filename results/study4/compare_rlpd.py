@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from drlr.report_stats import probability_of_improvement
+from drlr.report.stats import probability_of_improvement
 
 HERE = Path(__file__).resolve().parent
 KEYS = {"eval/rl/return": "return", "eval/rl/success": "success"}
