@@ -1,0 +1,4 @@
+task: bucket_loading (sparse)
+method: ibrl_sac rule=ibrl_soft
+seed: 11
+complete: true

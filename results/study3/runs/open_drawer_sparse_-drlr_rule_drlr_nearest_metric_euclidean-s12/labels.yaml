@@ -1,0 +1,4 @@
+task: open_drawer (sparse)
+method: drlr rule=drlr_nearest metric=euclidean
+seed: 12
+complete: true

@@ -1,0 +1,4 @@
+task: open_drawer (sparse)
+method: ibrl_sac rule=ibrl_soft
+seed: 10
+complete: true
