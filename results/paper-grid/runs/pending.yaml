@@ -47,38 +47,6 @@
   - 5
   - 5
 - task: bucket_loading (sparse)
-  method: drlr_td3
-  seed: 10
-  frames_left: 30000
-  source: /work/grid/paper-grid-plan/bucket_loading-drlr_td3-10
-  cost:
-  - 5
-  - 5
-- task: bucket_loading (sparse)
-  method: drlr_td3
-  seed: 11
-  frames_left: 30000
-  source: /work/grid/paper-grid-plan/bucket_loading-drlr_td3-11
-  cost:
-  - 5
-  - 5
-- task: bucket_loading (sparse)
-  method: drlr_td3
-  seed: 12
-  frames_left: 30000
-  source: /work/grid/paper-grid-plan/bucket_loading-drlr_td3-12
-  cost:
-  - 5
-  - 5
-- task: bucket_loading (sparse)
-  method: ibrl
-  seed: 10
-  frames_left: 30000
-  source: /work/grid/paper-grid-plan/bucket_loading-ibrl-10
-  cost:
-  - 5
-  - 5
-- task: bucket_loading (sparse)
   method: ibrl
   seed: 11
   frames_left: 30000

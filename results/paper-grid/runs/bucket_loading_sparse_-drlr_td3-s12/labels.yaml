@@ -1,0 +1,4 @@
+task: bucket_loading (sparse)
+method: drlr_td3
+seed: 12
+complete: true
