@@ -175,17 +175,18 @@ def run_reference(
             "out=<file>` and pass it with reference.checkpoint=<file>"
         )
     ref_cfg = ref.task_ref_config(plain(cfg.ref), plain(cfg.env))
-    return train_or_fetch_reference(cfg, ref_cfg, demos, own, obs_dim, action_spec)
+    return train_or_fetch_reference(cfg, ref_cfg, demos, fp, own, obs_dim, action_spec)
 
 
-def train_or_fetch_reference(cfg: DictConfig, ref_cfg, demos, own: Path, obs_dim: int, action_spec):
+def train_or_fetch_reference(
+    cfg: DictConfig, ref_cfg, demos, fp: str, own: Path, obs_dim: int, action_spec
+):
     """Train mu and save it as ``own``; with ``reference.cache_dir``, copy the cached one of the
     same inputs instead, leaving torch's generator as training would (:mod:`drlr.reference.cache`),
     else store the new one there."""
     from drlr.reference import policy as ref
     from drlr.reference.cache import cache_key, reference_cache
 
-    fp = fingerprint(demos)
     cache = reference_cache(cfg.reference.get("cache_dir"))
     key = cache_key(ref_cfg, fp, int(cfg.seed), obs_dim, action_spec) if cache else ""
     rng_after_training = cache.fetch(key, own) if cache else None
