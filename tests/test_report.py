@@ -119,6 +119,11 @@ def test_report_tables_figures_and_pending_cells(study: Path, tmp_path: Path):
     assert rows  # the task label includes the reward kind
     assert "| bucket_loading (sparse) | drlr | 1 of 4 | 10: 3,000; 11: > 4,000;" in text
     assert "| bucket_loading (sparse) | drlr vs ibrl | rl | 0.20 [" in text
+    # the last 3 evaluations: drlr's returns ret-2, ret-1, ret -> ret - 1 = -1, -1, 0, 0; its
+    # success: seed 10's 0.6, 0.8, 1.0 -> 0.8, the other seeds' 0, 0.2, 0.4 -> 0.2
+    steady = text[text.index("## Mean of the last 3 evaluations") : text.index("## Sample")]
+    assert "| drlr (Ours_SAC) | 4 | -0.5 [-1, 0] | -0.5 [-1, 0] | 50 [50, 50] |" in steady
+    assert "| drlr (Ours_SAC) | 4 | 0.35 [0.2, 0.65] |" in steady
     # hybrid 50 minus rl 0, 0, 1, 1: gap 50, 50, 49, 49 -> mean 49.5
     assert "| bucket_loading (sparse) | drlr | 4 | 49.5 [49, 50] |" in text
     # the pending cell: 4,000 frames at the drlr runs' 20 frames/s = 200 s = 0.06 core-hours
@@ -136,6 +141,9 @@ def test_report_tables_figures_and_pending_cells(study: Path, tmp_path: Path):
         assert 0.01 < ink < 0.9, f"{name}: {ink:.3f} of the pixels drawn"
     summary = list(csv.DictReader(open(out / "summary.csv")))
     assert len(summary) == 9 and {r["method"] for r in summary} == {"drlr", "ibrl"}
+    seed10 = next(r for r in summary if r["method"] == "drlr" and r["seed"] == "10")
+    assert float(seed10["eval/rl/success_last3"]) == 0.8
+    assert float(seed10["eval/rl/return_last3"]) == -1.0
     # the exported small files give the same report
     runs, _ = load_runs([out / "runs"])
     assert len(runs) == 9 and all(r.complete for r in runs)
@@ -339,3 +347,21 @@ def test_deployed_table_reads_the_last_three_evaluations_and_the_reference(tmp_p
     assert "| 1 of 2 |" in row and "| 0.40, 0.50, 0.50 |" in row
     assert "10: last [0.8, 1.0, 0.8]; >= 0.8 at 2,000 (2 min); >= ref at 3,000" in row
     assert "11: last [0.0, 0.0, 0.2]; >= 0.8 at 1,000 (0 min); >= ref at 1,000" in row
+
+
+def test_the_last_three_evaluations_mean_leaves_out_a_shorter_run(tmp_path):
+    from drlr.report.command import improvement_table
+    from drlr.report.deployed import last_mean
+
+    # x's last evaluation is below y's, its last three are above: the two P columns disagree
+    make_run(tmp_path / "x", "a", "drlr", 10, 0.0, [0.0] * 4)
+    make_run(tmp_path / "y", "b", "drlr", 10, 0.0, [0.0] * 4)
+    for name, values in (("x/a", [9.0, 9.0, 9.0, 0.0]), ("y/b", [0.0, 0.0, 0.0, 1.0])):
+        path = tmp_path / name / "metrics" / "scalars" / "eval" / "rl" / "return.csv"
+        path.write_text("".join(f"{s},{v}\n" for s, v in zip(STEPS, values, strict=True)))
+    (x,), _ = load_runs([tmp_path / "x"])
+    (y,), _ = load_runs([tmp_path / "y"])
+    assert last_mean(x, "eval/rl/return") == 6.0 and last_mean(y, "eval/rl/return") == 1 / 3
+    assert last_mean(x, "eval/rl/return", n=5) is None  # 4 evaluations only
+    table = improvement_table({"bucket": {"x": [x], "y": [y]}})
+    assert "| bucket | x vs y | rl | 0.00 [0.00, 0.00] | 1.00 [1.00, 1.00] |" in table

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import csv
 import itertools
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -25,7 +25,7 @@ import numpy as np
 
 from drlr import DrlrError
 from drlr.files.paths import safe_name
-from drlr.report.deployed import deployed_table
+from drlr.report.deployed import LAST, deployed_table, last_mean
 from drlr.report.figures import diagnostics, learning_curves, sample_efficiency, short_names
 from drlr.report.runs import Pending, Run, export_run, load_runs, write_pending
 from drlr.report.stats import Estimate, estimate, first_reaching, probability_of_improvement
@@ -77,8 +77,11 @@ def _groups(runs: Sequence[Run]) -> dict[str, dict[str, list[Run]]]:
     return out
 
 
-def _finals(group: Sequence[Run], name: str) -> np.ndarray:
-    values = [run.last(name) for run in group]
+Value = Callable[[Run, str], "float | None"]
+
+
+def _finals(group: Sequence[Run], name: str, value: Value = Run.last) -> np.ndarray:
+    values = [value(run, name) for run in group]
     return np.array([v for v in values if v is not None], dtype=float)
 
 
@@ -87,7 +90,14 @@ def _method_name(method: str) -> str:
     return f"{method} ({paper})" if paper and " " not in method else method
 
 
-def final_table(groups: dict[str, dict[str, list[Run]]], metric: str, published: bool) -> list[str]:
+def final_table(
+    groups: dict[str, dict[str, list[Run]]],
+    metric: str,
+    published: bool,
+    value: Value = Run.last,
+) -> list[str]:
+    """One row per task and method: ``value`` (the last evaluation, or :func:`last_mean`) of pi
+    alone and of the hybrid, over seeds."""
     lines = [
         "| task | method | seeds | RL alone: mean [95 % CI] | RL alone: IQM [95 % CI] "
         "| hybrid: mean [95 % CI] | hybrid: IQM [95 % CI] |" + (" paper |" if published else ""),
@@ -95,8 +105,8 @@ def final_table(groups: dict[str, dict[str, list[Run]]], metric: str, published:
     ]
     for task, methods in sorted(groups.items()):
         for method, group in sorted(methods.items()):
-            rl = estimate(_finals(group, f"eval/rl/{metric}"))
-            hy = estimate(_finals(group, f"eval/hybrid/{metric}"))
+            rl = estimate(_finals(group, f"eval/rl/{metric}", value))
+            hy = estimate(_finals(group, f"eval/hybrid/{metric}", value))
             row = f"| {task} | {_method_name(method)} | {len(group)} | {_est(rl)} | {_iqm(rl)} | {_est(hy)} | {_iqm(hy)} |"
             if published:
                 row += f" {_fmt(PUBLISHED.get((task, method)))} |"
@@ -150,19 +160,31 @@ def gap_table(groups: dict[str, dict[str, list[Run]]]) -> list[str]:
 
 def improvement_table(groups: dict[str, dict[str, list[Run]]]) -> list[str]:
     lines = [
-        "| task | X vs Y | policy | P(X > Y) [95 % CI], final eval return |",
-        "|---|---|---|---|",
+        "| task | X vs Y | policy | P(X > Y) [95 % CI], final eval return "
+        f"| P(X > Y) [95 % CI], mean return of the last {LAST} evaluations |",
+        "|---|---|---|---|---|",
     ]
     for task, methods in sorted(groups.items()):
         for x, y in itertools.combinations(sorted(methods), 2):
             for policy in ("rl", "hybrid"):
-                a = _finals(methods[x], f"eval/{policy}/return")
-                b = _finals(methods[y], f"eval/{policy}/return")
+                name = f"eval/{policy}/return"
+                a, b = _finals(methods[x], name), _finals(methods[y], name)
                 if not a.size or not b.size:
                     continue
-                p, (lo, hi) = probability_of_improvement(a, b)
-                lines.append(f"| {task} | {x} vs {y} | {policy} | {p:.2f} [{lo:.2f}, {hi:.2f}] |")
+                steady = _probability(
+                    _finals(methods[x], name, last_mean), _finals(methods[y], name, last_mean)
+                )
+                lines.append(
+                    f"| {task} | {x} vs {y} | {policy} | {_probability(a, b)} | {steady} |"
+                )
     return lines
+
+
+def _probability(a: np.ndarray, b: np.ndarray) -> str:
+    if not a.size or not b.size:
+        return "-"
+    p, (lo, hi) = probability_of_improvement(a, b)
+    return f"{p:.2f} [{lo:.2f}, {hi:.2f}]"
 
 
 def update_cost(algo: dict[str, Any]) -> tuple[Any, Any]:
@@ -291,6 +313,20 @@ def write_report(
         "",
         *final_table(groups, "success", published=False),
         "",
+        f"## Mean of the last {LAST} evaluations",
+        "",
+        f"Each run's mean over its last {LAST} evaluations ({LAST} x the episodes of one), then "
+        "the statistics over seeds: steadier than the final evaluation alone. A run with fewer "
+        f"than {LAST} evaluations is left out.",
+        "",
+        "Return:",
+        "",
+        *final_table(groups, "return", published=False, value=last_mean),
+        "",
+        "Success:",
+        "",
+        *final_table(groups, "success", published=False, value=last_mean),
+        "",
         "## Sample efficiency",
         "",
         *efficiency_table(groups, threshold),
@@ -336,12 +372,28 @@ def _write_summary(runs: Sequence[Run], path: Path, threshold: float) -> None:
     metrics = [f"eval/{p}/{m}" for p in ("rl", "hybrid") for m in ("return", "success")]
     with open(path, "w", newline="") as f:
         writer = csv.writer(f)
-        writer.writerow([*fields, *metrics, f"rl_frames_to_success_{threshold}"])
+        writer.writerow(
+            [
+                *fields,
+                *metrics,
+                f"rl_frames_to_success_{threshold}",
+                *(f"{m}_last{LAST}" for m in metrics),
+            ]
+        )
         for r in sorted(runs, key=lambda r: (r.task, r.method, r.seed)):
             hit = first_reaching(*r.series("eval/rl/success"), threshold)
             writer.writerow(
-                [r.task, r.method, r.seed, r.frames_done(), *(r.last(m) for m in metrics), hit]
+                [
+                    *(r.task, r.method, r.seed, r.frames_done()),
+                    *(r.last(m) for m in metrics),
+                    hit,
+                    *(_rounded(last_mean(r, m)) for m in metrics),
+                ]
             )
+
+
+def _rounded(x: float | None) -> float | None:
+    return None if x is None else round(x, 6)
 
 
 def report_command(args: Sequence[str]) -> Path:

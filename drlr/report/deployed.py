@@ -31,6 +31,13 @@ def last_evaluations(run: Run, name: str = "eval/rl/success", n: int = LAST) -> 
     return [float(v) for v in values[order][-n:]]
 
 
+def last_mean(run: Run, name: str, n: int = LAST) -> float | None:
+    """The mean of the last ``n`` evaluations of ``name``: steadier than the last one alone (5
+    episodes each); None when the run has fewer than ``n`` evaluations."""
+    last = last_evaluations(run, name, n)
+    return float(np.mean(last)) if len(last) == n else None
+
+
 def holds(run: Run, threshold: float, n: int = LAST) -> bool:
     """Whether pi alone is at or above ``threshold`` in each of its last ``n`` evaluations."""
     last = last_evaluations(run, n=n)
