@@ -35,7 +35,9 @@ ENV_OVERRIDES = {"bucket_loading": ["env.setting=sand"]}
 def measure(env_name: str, overrides: list[str], seed: int, episodes: int, demos_path) -> dict:
     """Train one reference (seed) and evaluate it alone on a seeded eval env (seed + 10,000, as a run)."""
     demos_override = [f"demos.path={demos_path}"] if demos_path else []
-    cfg = compose([f"env={env_name}", *ENV_OVERRIDES.get(env_name, []), *demos_override, *overrides])
+    cfg = compose(
+        [f"env={env_name}", *ENV_OVERRIDES.get(env_name, []), *demos_override, *overrides]
+    )
     env = make_env(plain(cfg.env), seed=seed + 10_000)
     obs_dim, spec = env.observation_spec["observation"].shape[-1], env.action_spec_unbatched
     demos = load_run_demos(cfg, obs_dim, spec, check_rewards=True)  # as `drlr train` reads them

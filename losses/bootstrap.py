@@ -36,12 +36,12 @@ from drlr.selection import (
     DEMO_SIDES,
     NEAREST_DEMOS,
     NONE,
+    NearestDemos,
     Selection,
     ensemble_q,
     get_rule,
     masked_mean,
     min_over_heads,
-    nearest_demo_states,
     online_weight,
     random_heads,
     reference_action,
@@ -162,6 +162,7 @@ class BootstrapSelectionMixin:
         demo = None if demo_states is None else demo_states.detach().clone()
         self.register_buffer("demo_states", demo, persistent=False)
         self.register_buffer("whitener", selection.whitener, persistent=False)
+        self._nearest = NearestDemos()  # drlr_nearest's search and mu(demo states), cached
         self._last_bootstrap: dict[str, torch.Tensor] = {}
         self._demo_next_obs: torch.Tensor | None = None  # set by _forward_mixed for one call
         self._demo_next_mu: torch.Tensor | None = None  # their stored mu(s'), when the batch has it
@@ -399,15 +400,19 @@ class BootstrapSelectionMixin:
     ) -> torch.Tensor:
         """The reference values of the ``drlr`` rules: Q'(s'_j, mu(s'_j)) on demo states.
 
-        ``drlr_nearest``: the k demo states nearest to each next state (``[B, k]``); otherwise the
+        ``drlr_nearest``: the k demo states nearest to each next state (``[B, k]``), mu's actions
+        there read from :class:`~drlr.selection.nearest.NearestDemos`' cache; otherwise the
         demo rows' next states (split off by :meth:`_forward_mixed`, or the rows of this batch
         whose ``online`` weight is 0), else ``compare_batch_size`` states drawn from ``demo_states``.
         mu(s'_j) is the demo rows' stored ``("next", "ref_action")`` where the batch holds it
         (:mod:`drlr.data.reference_actions`), else computed.
         """
         if self.side == NEAREST_DEMOS:
-            demo = nearest_demo_states(next_obs, self.demo_states, self.k, self.whitener)
-        elif self._demo_next_obs is not None and self._demo_next_obs.shape[0]:
+            demo, a_demo = self._nearest(
+                next_obs, self.demo_states, self.k, self.whitener, self.reference, self._mu
+            )
+            return self._target_q(demo, a_demo, heads)
+        if self._demo_next_obs is not None and self._demo_next_obs.shape[0]:
             demo = self._demo_next_obs
             if self._demo_next_mu is not None:  # stored with the demo transitions
                 return self._target_q(demo, self._demo_next_mu, heads)

@@ -4,6 +4,7 @@ The rules are registered in :mod:`drlr.selection.registry` (name -> reference si
 function); the built-in ones are defined in :mod:`drlr.selection.rules`.
 """
 
+from drlr.selection.nearest import NearestDemos, nearest_demo_states, whiten
 from drlr.selection.registry import (
     DEMO_MEAN,
     DEMO_SIDES,
@@ -23,11 +24,9 @@ from drlr.selection.rules import (
     ensemble_q,
     masked_mean,
     min_over_heads,
-    nearest_demo_states,
     online_weight,
     random_heads,
     select_reference,
-    whiten,
 )
 from drlr.selection.selector import (
     EVAL_MODES,
@@ -42,6 +41,7 @@ from drlr.selection.settings import Selection
 
 __all__ = [
     "ActionSelector",
+    "NearestDemos",
     "DEMO_MEAN",
     "DEMO_SIDES",
     "EVAL_MODES",

@@ -180,25 +180,6 @@ for _rule in (
     register_rule(_rule)
 
 
-def whiten(states: torch.Tensor, whitener: torch.Tensor | None) -> torch.Tensor:
-    """``states @ W`` with W W^T = the demo precision, so Euclidean = Mahalanobis distance."""
-    return states if whitener is None else states @ whitener
-
-
-def nearest_demo_states(
-    states: torch.Tensor, demo_states: torch.Tensor, k: int, whitener: torch.Tensor | None = None
-) -> torch.Tensor:
-    """The ``k`` demo states nearest to each state: ``[B, obs] -> [B, k, obs]``.
-
-    Euclidean without ``whitener``; Mahalanobis under the demo Gaussian with it (see
-    :class:`drlr.diagnostics.DemoGaussian`).
-    """
-    k = min(k, demo_states.shape[0])
-    dist = torch.cdist(whiten(states, whitener), whiten(demo_states, whitener))  # [B, N]
-    idx = dist.topk(k, dim=-1, largest=False).indices  # [B, k]
-    return demo_states[idx]
-
-
 def critic_values(
     critic: nn.Module,
     params: TensorDictBase,

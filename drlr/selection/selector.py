@@ -13,12 +13,12 @@ from torchrl.modules import Actor
 
 from drlr import DrlrError
 from drlr.modules.tanh_gaussian import TanhGaussianHead
+from drlr.selection.nearest import NearestDemos
 from drlr.selection.pi_episodes import PI_EPISODE_KEY
 from drlr.selection.registry import DEMO_MEAN, DEMO_SIDES, NEAREST_DEMOS, NONE, STATE, get_rule
 from drlr.selection.rules import (
     ensemble_q,
     min_over_heads,
-    nearest_demo_states,
     random_heads,
     select_reference,
 )
@@ -152,6 +152,7 @@ class ActionSelector(TensorDictModuleBase):
         self.register_buffer("demo_states", demo.detach().clone())
         whitener = selection.whitener
         self.register_buffer("whitener", None if whitener is None else whitener.detach().clone())
+        self._nearest = NearestDemos()  # drlr_nearest's search and mu(demo states), cached
         # mean Q'(s'_j, mu(s'_j)) over a demo batch, refreshed once per update round (NaN: not yet);
         # not in the state dict (derived from the weights), but shipped to workers with them
         self.register_buffer("demo_value", torch.full((), float("nan")), persistent=False)
@@ -213,8 +214,10 @@ class ActionSelector(TensorDictModuleBase):
                 return self.demo_value.reshape(1)
             return self._demo_batch_value(heads)
         if self.side == NEAREST_DEMOS:
-            near = nearest_demo_states(obs, self.demo_states, self.k, self.whitener)
-            return self._q(near, self._mu(near), heads)
+            near, a_near = self._nearest(
+                obs, self.demo_states, self.k, self.whitener, self.reference, self._mu
+            )
+            return self._q(near, a_near, heads)
         if self.side == STATE:
             return self._q(obs, a_ref, heads)
         return None
