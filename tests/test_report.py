@@ -28,6 +28,7 @@ def make_run(
     hybrid_return: float = 50.0,
     fps: float = 20.0,
     complete: bool = True,
+    ref_return: float | None = None,
 ) -> Path:
     run = root / name
     config = {
@@ -55,6 +56,10 @@ def make_run(
         path.parent.mkdir(parents=True, exist_ok=True)
         with open(path, "w", newline="") as f:
             csv.writer(f).writerows(zip(STEPS, values, strict=True))
+    if ref_return is not None:  # the reference alone, evaluated once before RL starts
+        path = run / "metrics" / "scalars" / "ref" / "return.csv"
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(f"0,{ref_return}\n")
     (run / "config.yaml").write_text(yaml.safe_dump(config))
     if complete:
         ckpt = run / "checkpoints" / f"ckpt-{STEPS[-1]}"
@@ -72,7 +77,7 @@ def study(tmp_path: Path) -> Path:
     cells = []
     for seed, ret in zip((10, 11, 12, 13), (0.0, 0.0, 1.0, 1.0), strict=True):
         success = [0.0, 0.6, 0.8, 1.0] if seed == 10 else [0.0, 0.0, 0.2, 0.4]
-        make_run(sweep, f"drlr-{seed}", "drlr", seed, ret, success, fps=20.0)
+        make_run(sweep, f"drlr-{seed}", "drlr", seed, ret, success, fps=20.0, ref_return=seed + 50)
         cells.append({"name": f"drlr-{seed}", "overrides": ["algo=drlr", f"seed={seed}"]})
     for seed, ret in zip((10, 11, 12, 13, 14), (0.0, 1.0, 2.0, 3.0, 100.0), strict=True):
         make_run(sweep, f"ibrl-{seed}", "ibrl", seed, ret, [0.0] * 4, hybrid_return=40.0, fps=5.0)
@@ -114,8 +119,9 @@ def test_report_tables_figures_and_pending_cells(study: Path, tmp_path: Path):
     }
     drlr_row = next(line for line in text.splitlines() if "| drlr (Ours_SAC) | 4 |" in line)
     assert "| 0.5 [0, 1] | 0.5 [0, 1] | 50 [50, 50] |" in drlr_row and drlr_row.endswith("| 81.8 |")
+    assert "| 50 [50, 50] | 61.5 [60.5, 62.5] | 81.8 |" in drlr_row  # the reference alone: 60-63
     ibrl_row = next(line for line in text.splitlines() if "| ibrl (IBRL_TD3) | 5 |" in line)
-    assert "| 21.2 [" in ibrl_row and "| 2 [" in ibrl_row and ibrl_row.endswith("| 71.7 |")
+    assert "| 21.2 [" in ibrl_row and "| 2 [" in ibrl_row and ibrl_row.endswith("| - | 71.7 |")
     assert rows  # the task label includes the reward kind
     assert "| bucket_loading (sparse) | drlr | 1 of 4 | 10: 3,000; 11: > 4,000;" in text
     assert "| bucket_loading (sparse) | drlr vs ibrl | rl | 0.20 [" in text

@@ -97,17 +97,23 @@ def final_table(
     value: Value = Run.last,
 ) -> list[str]:
     """One row per task and method: ``value`` (the last evaluation, or :func:`last_mean`) of pi
-    alone and of the hybrid, over seeds."""
+    alone and of the hybrid, over seeds, and the reference alone (``ref/*``, its one evaluation
+    before RL starts; ``-`` for methods without one)."""
     lines = [
         "| task | method | seeds | RL alone: mean [95 % CI] | RL alone: IQM [95 % CI] "
-        "| hybrid: mean [95 % CI] | hybrid: IQM [95 % CI] |" + (" paper |" if published else ""),
-        "|---|---|---|---|---|---|---|" + ("---|" if published else ""),
+        "| hybrid: mean [95 % CI] | hybrid: IQM [95 % CI] | reference alone: mean [95 % CI] |"
+        + (" paper |" if published else ""),
+        "|---|---|---|---|---|---|---|---|" + ("---|" if published else ""),
     ]
     for task, methods in sorted(groups.items()):
         for method, group in sorted(methods.items()):
             rl = estimate(_finals(group, f"eval/rl/{metric}", value))
             hy = estimate(_finals(group, f"eval/hybrid/{metric}", value))
-            row = f"| {task} | {_method_name(method)} | {len(group)} | {_est(rl)} | {_iqm(rl)} | {_est(hy)} | {_iqm(hy)} |"
+            ref = estimate(_finals(group, f"ref/{metric}"))
+            row = (
+                f"| {task} | {_method_name(method)} | {len(group)} | {_est(rl)} | {_iqm(rl)} "
+                f"| {_est(hy)} | {_iqm(hy)} | {_est(ref)} |"
+            )
             if published:
                 row += f" {_fmt(PUBLISHED.get((task, method)))} |"
             lines.append(row)
