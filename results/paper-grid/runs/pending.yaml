@@ -46,19 +46,3 @@
   cost:
   - 5
   - 5
-- task: bucket_loading (sparse)
-  method: ibrl
-  seed: 11
-  frames_left: 30000
-  source: /work/grid/paper-grid-plan/bucket_loading-ibrl-11
-  cost:
-  - 5
-  - 5
-- task: bucket_loading (sparse)
-  method: ibrl
-  seed: 12
-  frames_left: 30000
-  source: /work/grid/paper-grid-plan/bucket_loading-ibrl-12
-  cost:
-  - 5
-  - 5
