@@ -9,6 +9,7 @@ dataset, :func:`drlr.data.lerobot_io.write_lerobot`).
 
 from __future__ import annotations
 
+import inspect
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -31,7 +32,27 @@ def _build_expert(
     if expert is not None:
         kwargs = {k: v for k, v in expert_kwargs.items() if k in ("noise", "seed")}
         return CallableExpert(expert, env, **kwargs)
-    return resolve(PROJECT_EXPERTS[env_cfg["name"]])(env, **expert_kwargs)
+    cls = resolve(PROJECT_EXPERTS[env_cfg["name"]])
+    _check_expert_options(env_cfg["name"], cls, expert_kwargs)
+    return cls(env, **expert_kwargs)
+
+
+def _check_expert_options(name: str, cls: type, expert_kwargs: Mapping[str, Any]) -> None:
+    """One clear line for an option the task's scripted expert does not take (e.g. ``quality``,
+    the open drawer's demo quality, on the bucket), instead of a TypeError from its constructor."""
+    params = inspect.signature(cls).parameters
+    if any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values()):
+        return
+    unknown = [k for k in expert_kwargs if k not in params]
+    if unknown:
+        takes = ", ".join(k for k in params if k not in ("self", "env"))
+        hint = (
+            " (quality=expert|noisy|mixed50 is the open drawer's)" if "quality" in unknown else ""
+        )
+        raise DrlrError(
+            f"the scripted expert of env={name} has no option {', '.join(unknown)}; it takes "
+            f"{takes}{hint}"
+        )
 
 
 def make_expert(

@@ -412,6 +412,12 @@ CASES = [
         "n='abc'",
     ),
     _c(
+        "demos_record_quality_on_the_bucket",
+        lambda w, d: ["demos", "record", "env=bucket_loading", "quality=mixed50", f"out={d / 'o'}"],
+        "has no option quality",
+        "is the open drawer's",
+    ),
+    _c(
         "expert_episodes_negative", lambda w, d: ["expert", "env=mountain_car", "episodes=-1"], "-1"
     ),
     _c(
