@@ -1,36 +1,4 @@
 - task: open_drawer (dense)
-  method: drlr_td3
-  seed: 10
-  frames_left: 30000
-  source: /work/grid/paper-grid-plan/open_drawer-drlr_td3-10
-  cost:
-  - 5
-  - 5
-- task: open_drawer (dense)
-  method: drlr_td3
-  seed: 11
-  frames_left: 30000
-  source: /work/grid/paper-grid-plan/open_drawer-drlr_td3-11
-  cost:
-  - 5
-  - 5
-- task: open_drawer (dense)
-  method: drlr_td3
-  seed: 12
-  frames_left: 30000
-  source: /work/grid/paper-grid-plan/open_drawer-drlr_td3-12
-  cost:
-  - 5
-  - 5
-- task: open_drawer (dense)
-  method: ibrl
-  seed: 10
-  frames_left: 30000
-  source: /work/grid/paper-grid-plan/open_drawer-ibrl-10
-  cost:
-  - 5
-  - 5
-- task: open_drawer (dense)
   method: ibrl
   seed: 11
   frames_left: 30000

@@ -1,0 +1,4 @@
+task: open_drawer (dense)
+method: drlr_td3
+seed: 11
+complete: true
