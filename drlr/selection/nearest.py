@@ -49,10 +49,15 @@ def nearest_demo_states(
     Euclidean without ``whitener``; Mahalanobis under the demo Gaussian with it (see
     :class:`drlr.diagnostics.DemoGaussian`). Stateless; :class:`NearestDemos` caches the demo side.
     """
+    idx = _search(states, *_index(demo_states, whitener), k)
+    return demo_states[idx]
+
+
+def _index(demo_states: torch.Tensor, whitener: torch.Tensor | None):
+    """``(centre, whitener, points, sq_norms)``: the demo side of the search."""
     centre = demo_states.mean(0)
     points = whiten(demo_states - centre, whitener)
-    idx = _search(states, centre, whitener, points, (points * points).sum(-1), k)
-    return demo_states[idx]
+    return centre, whitener, points, (points * points).sum(-1)
 
 
 def _search(states, centre, whitener, points, sq_norms, k) -> torch.Tensor:
@@ -74,7 +79,8 @@ class NearestDemos:
 
     def __init__(self) -> None:
         self._key: tuple | None = None
-        self._centre = self._points = self._sq_norms = self._actions = None
+        self._index: tuple | None = None  # (centre, whitener, points, sq_norms)
+        self._actions: torch.Tensor | None = None
 
     def __getstate__(self) -> dict:
         return {}  # derived data: rebuilt where it is used
@@ -95,12 +101,10 @@ class NearestDemos:
         if key != self._key:
             self._build(demo_states, whitener, mu)
             self._key = key
-        idx = _search(states, self._centre, whitener, self._points, self._sq_norms, k)
+        idx = _search(states, *self._index, k)
         return demo_states[idx], self._actions[idx]
 
     @torch.no_grad()
     def _build(self, demo_states, whitener, mu) -> None:
-        self._centre = demo_states.mean(0)
-        self._points = whiten(demo_states - self._centre, whitener)
-        self._sq_norms = (self._points * self._points).sum(-1)
+        self._index = _index(demo_states, whitener)
         self._actions = mu(demo_states)
