@@ -299,6 +299,62 @@ def test_curves_keep_the_legend_off_the_panels_and_mark_the_reference_once(tmp_p
     plt.close(fig)
 
 
+def test_curves_mark_each_reference_the_runs_start_from(tmp_path, monkeypatch):
+    """A demo-quality study: two references (BC on two demo sets), each shared by two algos and
+    two seeds. The hybrid panels get one marker per reference, at its own mean, not one mean of
+    all four; the legend names each once."""
+    from drlr.report import figures as report_figures
+
+    for demos, base in (("demos/expert", 40.0), ("demos/noisy", 10.0)):
+        for seed in (10, 11):
+            for algo in ("drlr", "ibrl"):
+                name = f"{algo}-{demos.split('/')[1]}-{seed}"
+                run = make_run(tmp_path / "runs", name, algo, seed, 1.0, [0.0] * 4)
+                config = yaml.safe_load((run / "config.yaml").read_text())
+                config |= {"ref": {"kind": "bc", "steps": 2000}, "demos": {"path": demos}}
+                (run / "config.yaml").write_text(yaml.safe_dump(config))
+                (run / "labels.yaml").write_text(
+                    yaml.safe_dump(
+                        {"task": "bucket_loading", "method": f"{algo} demos.path={demos}"}
+                        | {"seed": seed, "complete": True}
+                    )
+                )
+                for metric, value in (("return", base + seed), ("success", base / 40)):
+                    path = run / "metrics" / "scalars" / "ref" / f"{metric}.csv"
+                    path.parent.mkdir(parents=True, exist_ok=True)
+                    path.write_text(f"0,{value}\n")
+    runs, _ = load_runs([tmp_path / "runs"])
+    assert list(report_figures.references(runs)) == ["bc on demos/expert", "bc on demos/noisy"]
+    figures = []
+    monkeypatch.setattr(report_figures, "_finish", lambda fig, path: figures.append(fig) or path)
+    report_figures.learning_curves("bucket_loading", runs, tmp_path / "curves.png")
+    fig = figures[0]
+    labels = [t.get_text() for t in fig.legends[0].get_texts()]
+    assert labels[-2:] == [
+        "reference:\nbc on demos/expert (n=4)",
+        "reference:\nbc on demos/noisy (n=4)",
+    ]
+    hybrid_return = fig.axes[1]
+    marks = {line.get_label(): line.get_ydata()[0] for line in hybrid_return.lines[-2:]}
+    assert marks == {labels[-2]: pytest.approx(50.5), labels[-1]: pytest.approx(20.5)}
+    assert {line.get_marker() for line in hybrid_return.lines[-2:]} == {"x", "+"}
+    plt.close(fig)
+
+
+def test_runs_differing_only_in_reference_settings_get_numbered_reference_names(tmp_path):
+    for steps in (1000, 2000):
+        run = make_run(tmp_path / "runs", f"drlr-{steps}", "drlr", 10, 1.0, [0.0] * 4)
+        config = yaml.safe_load((run / "config.yaml").read_text())
+        config["ref"] = {"kind": "td3bc", "steps": steps}
+        (run / "config.yaml").write_text(yaml.safe_dump(config))
+    runs, _ = load_runs([tmp_path / "runs"])
+    from drlr.report.figures import references
+
+    groups = references(runs)
+    assert sorted(groups) == ["td3bc on the task's demos #1", "td3bc on the task's demos #2"]
+    assert sorted(g[0].config["ref"]["steps"] for g in groups.values()) == [1000, 2000]
+
+
 def test_a_cell_counts_once_across_an_export_and_the_sweep_that_ran_it_later(
     study: Path, tmp_path: Path, capsys
 ):
@@ -371,3 +427,11 @@ def test_the_last_three_evaluations_mean_leaves_out_a_shorter_run(tmp_path):
     assert last_mean(x, "eval/rl/return", n=5) is None  # 4 evaluations only
     table = improvement_table({"bucket": {"x": [x], "y": [y]}})
     assert "| bucket | x vs y | rl | 0.00 [0.00, 0.00] | 1.00 [1.00, 1.00] |" in table
+
+
+def test_a_study_of_more_than_eight_methods_gives_each_its_own_colour():
+    from drlr.report.figures import _colours
+
+    methods = [f"drlr bc_weight={w}" for w in range(12)]
+    assert len(set(_colours(methods).values())) == 12
+    assert len(set(_colours(methods[:8]).values())) == 8

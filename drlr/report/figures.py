@@ -1,8 +1,9 @@
 """The report's figures (Matplotlib, Agg): PNG files of a fixed size, readable without drlr.
 
 - ``curves-<task>.png``: eval return and success over frames, RL policy alone and hybrid,
-  methods overlaid, mean over seeds with a 95 % bootstrap band, and one marker for the reference
-  alone (the mean of every run's evaluation before RL starts);
+  methods overlaid, mean over seeds with a 95 % bootstrap band, and on the hybrid panels one
+  marker per reference the runs start from (:func:`references`: the mean of those runs'
+  evaluations of the reference alone, before RL starts);
 
 Methods are named in the legends by :func:`short_names` (``report.md`` maps each to its full
 override string); the one legend of a figure sits right of the panels.
@@ -17,6 +18,8 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
+
+import json
 
 import numpy as np
 
@@ -40,6 +43,58 @@ DIAGNOSTICS = [
     (("eval/rl/q_return_bias",), "Q-return bias of the RL policy (eval)"),
     (("demo_mahalanobis",), "Mahalanobis distance of replay states to demos"),
 ]
+
+
+REFERENCE_MARKERS = ["x", "+", "^", "v", "s", "D", "*", "P"]
+
+
+def references(runs: Sequence[Run]) -> dict[str, list[Run]]:
+    """The runs grouped by the reference policy they start from, each group named for its
+    legend. Runs share a reference where their ``ref`` section, ``demos.path`` and
+    ``reference.checkpoint`` are equal (the reference is trained, or loaded, from these alone,
+    whatever the algo). The name is ``<ref kind> on <demos>`` (``bc on demos/expert``), numbered
+    where two references would otherwise share it."""
+    groups: dict[str, list[Run]] = {}
+    names: dict[str, str] = {}
+    for run in runs:
+        ref = run.config.get("ref") or {}
+        demos = (run.config.get("demos") or {}).get("path") or "the task's demos"
+        checkpoint = (run.config.get("reference") or {}).get("checkpoint")
+        key = json.dumps([ref, demos, checkpoint], sort_keys=True, default=str)
+        name = f"{ref.get('kind', 'reference')} on {demos}"
+        names.setdefault(key, f"{name} from {checkpoint}" if checkpoint else name)
+        groups.setdefault(key, []).append(run)
+    counts: dict[str, int] = {}
+    out = {}
+    for key in sorted(groups, key=lambda k: names[k]):
+        name = names[key]
+        if list(names.values()).count(name) > 1:
+            counts[name] = counts.get(name, 0) + 1
+            name = f"{name} #{counts[name]}"
+        out[name] = groups[key]
+    return out
+
+
+def _reference_markers(ax, runs: Sequence[Run], metric: str) -> None:
+    """At frame 0 of a hybrid panel, the reference alone (``ref/<metric>``): one black marker
+    per reference, the mean over the runs that start from it."""
+    groups = references(runs)
+    for shape, (name, group) in zip(REFERENCE_MARKERS * len(groups), groups.items(), strict=False):
+        values = [v for r in group if (v := r.last(f"ref/{metric}")) is not None]
+        if not values:
+            continue
+        what = "reference alone" if len(groups) == 1 else f"reference:\n{name}"
+        ax.plot(
+            0,
+            np.mean(values),
+            shape,
+            color="black",
+            markersize=10,
+            mfc="none",
+            label=f"{what} (mean of {len(values)} runs)"
+            if len(groups) == 1
+            else f"{what} (n={len(values)})",
+        )
 
 
 def _plt():
@@ -106,6 +161,7 @@ def _legend(fig, axes) -> None:
                 color=handle.get_color(),
                 marker=marker if drawn else None,
                 markersize=handle.get_markersize(),
+                markerfacecolor=handle.get_markerfacecolor(),
                 linestyle="None" if drawn else "-",
             )
     fig.subplots_adjust(right=LEGEND_LEFT - 0.02)
@@ -121,7 +177,13 @@ def _legend(fig, axes) -> None:
 
 
 def _colours(methods: Sequence[str]) -> dict[str, str]:
+    """A colour per method: eight strong ones, or Matplotlib's 20 of ``tab20`` for more methods,
+    so that no two methods of a study share one (up to 20)."""
     cycle = ["#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#17becf", "#7f7f7f"]
+    if len(set(methods)) > len(cycle):
+        from matplotlib import colors
+
+        cycle = [colors.to_hex(c) for c in _plt().get_cmap("tab20").colors]
     return {m: cycle[i % len(cycle)] for i, m in enumerate(sorted(methods))}
 
 
@@ -158,17 +220,7 @@ def learning_curves(
         for method, group in sorted(groups.items()):
             _band(ax, group, name, colours[method], short[method])
         if "hybrid" in name:  # the reference alone, evaluated before RL starts (frame 0)
-            metric = name.rsplit("/", 1)[1]
-            ref = [v for r in runs if (v := r.last(f"ref/{metric}")) is not None]
-            if ref:
-                ax.plot(
-                    0,
-                    np.mean(ref),
-                    "x",
-                    color="black",
-                    markersize=10,
-                    label=f"reference alone (mean of {len(ref)} runs)",
-                )
+            _reference_markers(ax, runs, name.rsplit("/", 1)[1])
         ax.set_title(title, fontsize=10)
         ax.set_xlabel("env frames")
         ax.grid(alpha=0.3)
