@@ -16,10 +16,9 @@ override string); the one legend of a figure sits right of the panels.
 
 from __future__ import annotations
 
+import json
 from collections.abc import Sequence
 from pathlib import Path
-
-import json
 
 import numpy as np
 
