@@ -78,8 +78,25 @@ def test_a_cell_locked_by_another_process_is_left_alone(tmp_path, capsys):
         for lock in locks:
             lock.release()
     out = capsys.readouterr().out
-    assert code == 1 and out.count("running in another process") == 2
+    assert code == 1 and out.count("running in another process") == 3  # each cell, the summary
+    assert "0 of 2 cells complete" in out and "2 still running in another process" in out
+    assert "re-run the same command to retry" not in out  # nothing of this sweep failed
     assert not (sweep_dir / "1").exists() and not (sweep_dir / "2").exists()
+
+
+def test_a_part_whose_common_overrides_differ_names_them_and_how_to_run_parts(tmp_path, capsys):
+    """seed=10 and ref=td3bc single-valued: common overrides, not axes; a second part with seed=11
+    is refused in one line that says what differs and how a grid is run in parts."""
+    sweep_dir = tmp_path / "sweep"
+    first = ["train", "-m", "seed=10", "algo=sac,td3", "total_frames=300", f"sweep.dir={sweep_dir}"]
+    assert main([*first, "sweep.plan_only=true"]) == 0
+    capsys.readouterr()
+    second = [o.replace("seed=10", "seed=11") for o in first]
+    assert main([*second, "sweep.plan_only=true"]) == 2
+    (err,) = capsys.readouterr().err.strip().splitlines()
+    assert "(seed=10 there, seed=11 here)" in err and "sweep.plan_only=true" in err
+    record = yaml.safe_load((sweep_dir / "sweep.yaml").read_text())
+    assert [c["name"] for c in record["cells"]] == ["sac", "td3"]  # nothing added
 
 
 def _digest(folder: Path) -> str:
@@ -173,3 +190,29 @@ def test_a_single_value_of_a_recorded_axis_adds_cells_to_the_sweep(tmp_path):
     ]
     grid = parse_grid(["algo=drlr", "seed=3"], axis_keys=["algo", "seed"])
     assert grid.common == [] and [c.name for c in grid.cells] == ["drlr-3"]
+
+
+def test_the_summary_counts_a_cell_another_process_completed_meanwhile(tmp_path):
+    """Cell 1 was skipped (locked) and its holder has finished it by the end; cell 2 was skipped
+    and is still short; cell 3 failed here. The last line says each, from the state on disk."""
+    from drlr.sweep.command import _summary
+    from drlr.sweep.local import CellResult
+
+    sweep_dir = tmp_path / "sweep"
+    grid = parse_grid(["seed=1,2,3", "total_frames=300"])
+    for name, frames in (("1", 300), ("2", 100)):
+        ckpt = sweep_dir / name / "checkpoints" / f"ckpt-{frames}"
+        ckpt.mkdir(parents=True)
+        (ckpt / "state.pt").write_bytes(b"")
+        (sweep_dir / name / "checkpoints" / "latest").write_text(ckpt.name)
+        (sweep_dir / name / "config.yaml").write_text("total_frames: 300\n")
+    cells = {c.name: c for c in grid.cells}
+    results = [
+        CellResult(cells["1"], "skipped"),
+        CellResult(cells["2"], "skipped"),
+        CellResult(cells["3"], "failed"),
+    ]
+    assert _summary(sweep_dir, grid, results) == (
+        f"drlr sweep: 1 of 3 cells complete in {sweep_dir}; 1 still running in another process "
+        "(it reports them); 1 not: re-run the same command to retry"
+    )

@@ -74,9 +74,21 @@ def run_sweep(args: Sequence[str], command: Sequence[str] = ()) -> int:
     else:
         launcher = LocalLauncher(sweep_dir, grid, cores, jobs)
     results = launcher.run(todo, report)
-    bad = [r for r in results if r.status != "complete"]
-    print(
-        f"drlr sweep: {len(grid.cells) - len(bad)} of {len(grid.cells)} cells complete in {sweep_dir}"
-        + (f"; {len(bad)} not: re-run the same command to retry" if bad else "")
-    )
-    return 1 if bad else 0
+    print(_summary(sweep_dir, grid, results))
+    return 0 if all(cell_state(sweep_dir / c.name) == "complete" for c in grid.cells) else 1
+
+
+def _summary(sweep_dir: Path, grid: Grid, results: Sequence[CellResult]) -> str:
+    """The sweep's last line, from the cells' state on disk now: a cell another process was
+    running may have completed meanwhile, and one still running is not this sweep's failure."""
+    elsewhere = {r.cell.name for r in results if r.status == "skipped"}
+    states = {c.name: cell_state(sweep_dir / c.name) for c in grid.cells}
+    complete = sum(state == "complete" for state in states.values())
+    running = sum(states[name] != "complete" for name in elsewhere)
+    failed = len(grid.cells) - complete - running
+    parts = [f"drlr sweep: {complete} of {len(grid.cells)} cells complete in {sweep_dir}"]
+    if running:
+        parts.append(f"{running} still running in another process (it reports them)")
+    if failed:
+        parts.append(f"{failed} not: re-run the same command to retry")
+    return "; ".join(parts)

@@ -37,10 +37,7 @@ def write_record(sweep_dir: Path, grid: Grid, command: Sequence[str]) -> None:
     if path.exists():
         record = load_record(path)
         if record.get("common") != grid.common:
-            raise DrlrError(
-                f"{sweep_dir} holds a sweep with other common overrides ({' '.join(record.get('common') or []) or 'none'}); "
-                "repeat them exactly, or choose another sweep.dir"
-            )
+            raise DrlrError(_other_common(sweep_dir, record.get("common") or [], grid.common))
         known = {c["name"] for c in record.get("cells", [])}
         record["cells"] += [c.to_dict() for c in grid.cells if c.name not in known]
     else:
@@ -56,6 +53,21 @@ def write_record(sweep_dir: Path, grid: Grid, command: Sequence[str]) -> None:
     tmp = path.with_suffix(".tmp")
     tmp.write_text(yaml.safe_dump(record, sort_keys=False))
     os.replace(tmp, path)
+
+
+def _other_common(sweep_dir: Path, recorded: Sequence[str], given: Sequence[str]) -> str:
+    """The one line for a part of a grid whose common overrides differ from the recorded ones."""
+    there, here = set(recorded), set(given)
+    differ = ", ".join(
+        [f"{o} there" for o in recorded if o not in here]
+        + [f"{o} here" for o in given if o not in there]
+    )
+    return (
+        f"{sweep_dir} holds a sweep with other common overrides ({differ}); repeat them exactly, "
+        "or choose another sweep.dir. A key that changes between the parts of a grid (seed=10 "
+        "today, seed=11 tomorrow) must be an axis of the recorded grid: record the whole grid "
+        "first (its full command with sweep.plan_only=true), then run it in parts"
+    )
 
 
 def read_record(sweep_dir: str | os.PathLike) -> dict[str, Any]:
