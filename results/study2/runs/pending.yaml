@@ -1,80 +1,96 @@
 - task: open_drawer (sparse)
-  method: drlr ref=td3bc demos.path=demos/mixed50
+  method: ibrl ref=td3bc demos.path=demos/expert
+  seed: 10
+  frames_left: 30000
+  source: sweeps/study2-ibrl/10-td3bc-demos_expert
+  cost:
+  - 5
+  - 5
+- task: open_drawer (sparse)
+  method: ibrl ref=td3bc demos.path=demos/mixed50
+  seed: 10
+  frames_left: 30000
+  source: sweeps/study2-ibrl/10-td3bc-demos_mixed50
+  cost:
+  - 5
+  - 5
+- task: open_drawer (sparse)
+  method: ibrl ref=bc demos.path=demos/expert
+  seed: 10
+  frames_left: 30000
+  source: sweeps/study2-ibrl/10-bc-demos_expert
+  cost:
+  - 5
+  - 5
+- task: open_drawer (sparse)
+  method: ibrl ref=bc demos.path=demos/mixed50
+  seed: 10
+  frames_left: 30000
+  source: sweeps/study2-ibrl/10-bc-demos_mixed50
+  cost:
+  - 5
+  - 5
+- task: open_drawer (sparse)
+  method: ibrl ref=td3bc demos.path=demos/expert
   seed: 11
   frames_left: 30000
-  source: sweeps/study2-drlr/11-td3bc-demos_mixed50
+  source: sweeps/study2-ibrl/11-td3bc-demos_expert
   cost:
-  - 1
-  - 2
+  - 5
+  - 5
 - task: open_drawer (sparse)
-  method: drlr ref=bc demos.path=demos/expert
-  seed: 11
-  frames_left: 18000
-  source: sweeps/study2-drlr/11-bc-demos_expert
-  cost:
-  - 1
-  - 2
-- task: open_drawer (sparse)
-  method: drlr ref=bc demos.path=demos/noisy
+  method: ibrl ref=td3bc demos.path=demos/mixed50
   seed: 11
   frames_left: 30000
-  source: sweeps/study2-drlr/11-bc-demos_noisy
+  source: sweeps/study2-ibrl/11-td3bc-demos_mixed50
   cost:
-  - 1
-  - 2
+  - 5
+  - 5
 - task: open_drawer (sparse)
-  method: drlr ref=bc demos.path=demos/mixed50
+  method: ibrl ref=bc demos.path=demos/expert
   seed: 11
   frames_left: 30000
-  source: sweeps/study2-drlr/11-bc-demos_mixed50
+  source: sweeps/study2-ibrl/11-bc-demos_expert
   cost:
-  - 1
-  - 2
+  - 5
+  - 5
 - task: open_drawer (sparse)
-  method: drlr ref=td3bc demos.path=demos/expert
+  method: ibrl ref=bc demos.path=demos/mixed50
+  seed: 11
+  frames_left: 30000
+  source: sweeps/study2-ibrl/11-bc-demos_mixed50
+  cost:
+  - 5
+  - 5
+- task: open_drawer (sparse)
+  method: ibrl ref=td3bc demos.path=demos/expert
   seed: 12
   frames_left: 30000
-  source: sweeps/study2-drlr/12-td3bc-demos_expert
+  source: sweeps/study2-ibrl/12-td3bc-demos_expert
   cost:
-  - 1
-  - 2
+  - 5
+  - 5
 - task: open_drawer (sparse)
-  method: drlr ref=td3bc demos.path=demos/noisy
+  method: ibrl ref=td3bc demos.path=demos/mixed50
   seed: 12
   frames_left: 30000
-  source: sweeps/study2-drlr/12-td3bc-demos_noisy
+  source: sweeps/study2-ibrl/12-td3bc-demos_mixed50
   cost:
-  - 1
-  - 2
+  - 5
+  - 5
 - task: open_drawer (sparse)
-  method: drlr ref=td3bc demos.path=demos/mixed50
+  method: ibrl ref=bc demos.path=demos/expert
   seed: 12
   frames_left: 30000
-  source: sweeps/study2-drlr/12-td3bc-demos_mixed50
+  source: sweeps/study2-ibrl/12-bc-demos_expert
   cost:
-  - 1
-  - 2
+  - 5
+  - 5
 - task: open_drawer (sparse)
-  method: drlr ref=bc demos.path=demos/expert
+  method: ibrl ref=bc demos.path=demos/mixed50
   seed: 12
   frames_left: 30000
-  source: sweeps/study2-drlr/12-bc-demos_expert
+  source: sweeps/study2-ibrl/12-bc-demos_mixed50
   cost:
-  - 1
-  - 2
-- task: open_drawer (sparse)
-  method: drlr ref=bc demos.path=demos/noisy
-  seed: 12
-  frames_left: 30000
-  source: sweeps/study2-drlr/12-bc-demos_noisy
-  cost:
-  - 1
-  - 2
-- task: open_drawer (sparse)
-  method: drlr ref=bc demos.path=demos/mixed50
-  seed: 12
-  frames_left: 30000
-  source: sweeps/study2-drlr/12-bc-demos_mixed50
-  cost:
-  - 1
-  - 2
+  - 5
+  - 5

@@ -1,0 +1,4 @@
+task: open_drawer (sparse)
+method: drlr ref=bc demos.path=demos/noisy
+seed: 11
+complete: true
