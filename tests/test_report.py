@@ -435,3 +435,22 @@ def test_a_study_of_more_than_eight_methods_gives_each_its_own_colour():
     methods = [f"drlr bc_weight={w}" for w in range(12)]
     assert len(set(_colours(methods).values())) == 12
     assert len(set(_colours(methods[:8]).values())) == 8
+
+
+def test_the_counted_improvement_is_rliables_metric_on_ties_and_several_tasks():
+    """drlr's P(X > Y) per resample equals rliable's (Mann-Whitney U over the pairs), ties and
+    identical arrays included, so the report's intervals are the same resamples' same values."""
+    from rliable import metrics
+
+    from drlr.report.stats import improvement
+
+    rng = np.random.default_rng(3)
+    for runs_x, runs_y, tasks in ((3, 3, 1), (4, 5, 1), (3, 6, 3)):
+        x = rng.integers(0, 3, size=(runs_x, tasks)).astype(float)
+        y = rng.integers(0, 3, size=(runs_y, tasks)).astype(float)
+        assert improvement(x, y) == pytest.approx(
+            metrics.probability_of_improvement(x, y), abs=1e-12
+        )
+    same = rng.normal(size=(3, 1))
+    assert improvement(same, same) == 0.5
+    assert improvement(np.array([[2.0], [2.0]]), np.array([[1.0], [2.0]])) == 0.75

@@ -78,18 +78,35 @@ def estimate(scores: np.ndarray, reps: int = REPS, seed: int = 0) -> Estimate:
     )
 
 
+def improvement(scores_x: np.ndarray, scores_y: np.ndarray) -> float:
+    """P(X > Y) averaged over tasks, for arrays ``[runs, tasks]``: the fraction of (run of X,
+    run of Y) pairs where X scores higher, ties counting a half.
+
+    The same value as ``rliable.metrics.probability_of_improvement`` (the Mann-Whitney U of X
+    over Y divided by the number of pairs, 0.5 for identical arrays), counted directly instead of
+    through ``scipy.stats.mannwhitneyu``: the bootstrap calls it once per resample, and the
+    SciPy test costs about ten times the rest of a resample (``benchmarks/bench_report_stats.py``).
+    """
+    x = np.asarray(scores_x, dtype=float)
+    y = np.asarray(scores_y, dtype=float)
+    above = (x[:, None, :] > y[None, :, :]).sum(axis=(0, 1))
+    ties = (x[:, None, :] == y[None, :, :]).sum(axis=(0, 1))
+    return float(np.mean((above + 0.5 * ties) / (x.shape[0] * y.shape[0])))
+
+
 def probability_of_improvement(
     x: np.ndarray, y: np.ndarray, reps: int = REPS, seed: int = 0
 ) -> tuple[float, tuple[float, float]]:
-    """P(X > Y) over runs of X and Y (one task), with its stratified-bootstrap 95 % CI."""
-    library, metrics = _rliable()
+    """P(X > Y) over runs of X and Y (one task), with its stratified-bootstrap 95 % CI
+    (rliable's bootstrap, :func:`improvement` on each resample)."""
+    library, _ = _rliable()
     a = np.asarray(x, dtype=float).reshape(-1, 1)
     b = np.asarray(y, dtype=float).reshape(-1, 1)
     with warnings.catch_warnings(), _numpy_seeded(seed):
         warnings.simplefilter("ignore")
         point, ci = library.get_interval_estimates(
             {"p": [a, b]},
-            metrics.probability_of_improvement,
+            improvement,
             reps=reps,
             random_state=np.random.RandomState(seed),
         )
