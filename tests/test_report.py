@@ -454,3 +454,51 @@ def test_the_counted_improvement_is_rliables_metric_on_ties_and_several_tasks():
     same = rng.normal(size=(3, 1))
     assert improvement(same, same) == 0.5
     assert improvement(np.array([[2.0], [2.0]]), np.array([[1.0], [2.0]])) == 0.75
+
+
+def test_one_change_pairs_hold_one_factor_of_a_crossed_study_fixed():
+    """Study 2's design (2 algos x 2 references x 3 demo sets): one_change keeps the pairs that
+    differ in the algo (6), the reference (6) or the demo set (2 x 2 x 3 = 12)."""
+    from drlr.report.pairs import changed_keys, method_pairs
+
+    methods = [
+        f"{algo} ref={ref} demos.path=demos/{demos}"
+        for algo in ("drlr", "ibrl")
+        for ref in ("bc", "td3bc")
+        for demos in ("expert", "noisy", "mixed50")
+    ]
+    assert len(method_pairs(methods)) == 66
+    kept = method_pairs(methods, "one_change")
+    assert len(kept) == 24
+    assert all(len(changed_keys(x, y)) == 1 for x, y in kept)
+    assert (
+        "drlr ref=bc demos.path=demos/expert",
+        "drlr ref=td3bc demos.path=demos/expert",
+    ) in kept
+    assert (
+        "drlr ref=bc demos.path=demos/expert",
+        "ibrl ref=td3bc demos.path=demos/noisy",
+    ) not in kept
+    # a key that one label lacks is a change: drlr against drlr bc_weight=1 is one, against
+    # drlr_plus bc_weight=1 two
+    assert changed_keys("drlr", "drlr bc_weight=1") == ["bc_weight"]
+    assert method_pairs(["drlr", "drlr bc_weight=1", "drlr_plus bc_weight=1"], "one_change") == [
+        ("drlr", "drlr bc_weight=1"),
+        ("drlr bc_weight=1", "drlr_plus bc_weight=1"),
+    ]
+
+
+def test_pairs_option_trims_the_probability_table_and_rejects_other_values(study, tmp_path, capsys):
+    out = tmp_path / "report"
+    assert main(["report", str(study), f"out={out}", "pairs=one_change"]) == 0
+    text = (out / "report.md").read_text()
+    assert "Only pairs of methods that differ in one key" in text and "1 of 1 pairs" in text
+    rows = [line for line in text.splitlines() if " vs " in line and "| X vs Y |" not in line]
+    assert [row.split(" | ")[1:3] for row in rows] == [
+        ["drlr vs ibrl", "rl"],
+        ["drlr vs ibrl", "hybrid"],
+    ]
+    assert main(["report", str(study), f"out={tmp_path / 'bad'}", "pairs=some"]) == 2
+    (err,) = capsys.readouterr().err.strip().splitlines()
+    assert "pairs='some'" in err and "all or one_change" in err
+    assert not (tmp_path / "bad").exists()

@@ -1,4 +1,4 @@
-"""``drlr report <sweep or run dirs>... [out=<dir>] [threshold=0.8] [export=false]``.
+"""``drlr report <sweep or run dirs>... [out=<dir>] [threshold=0.8] [export=false] [pairs=all]``.
 
 Aggregates runs over seeds (statistics: :mod:`drlr.report.stats`) and writes into ``out``:
 
@@ -6,7 +6,7 @@ Aggregates runs over seeds (statistics: :mod:`drlr.report.stats`) and writes int
   hybrid, per task and method, with mean, IQM and 95 % CIs, the paper's published number beside
   ours), final success, sample efficiency (frames until the RL policy's eval success first reaches
   ``threshold``, censored where never), the probability of improvement between each pair of
-  methods, the figures, and the pending cells of the sweeps with their estimated cost;
+  methods (or, with ``pairs=one_change``, each pair that differs in one key), the figures, and the pending cells of the sweeps with their estimated cost;
 - ``summary.csv``: one row per run with the numbers the tables aggregate;
 - the PNG figures of :mod:`drlr.report.figures`;
 - with ``export=true``, ``runs/<task>-<method>-s<seed>/``: each run's small files (config,
@@ -16,7 +16,6 @@ Aggregates runs over seeds (statistics: :mod:`drlr.report.stats`) and writes int
 from __future__ import annotations
 
 import csv
-import itertools
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -27,6 +26,7 @@ from drlr import DrlrError
 from drlr.files.paths import safe_name
 from drlr.report.deployed import LAST, deployed_table, last_mean
 from drlr.report.figures import diagnostics, learning_curves, sample_efficiency, short_names
+from drlr.report.pairs import check_pairs, describe, method_pairs
 from drlr.report.runs import Pending, Run, export_run, load_runs, write_pending
 from drlr.report.stats import Estimate, estimate, first_reaching, probability_of_improvement
 
@@ -51,7 +51,7 @@ PAPER_NAMES = {
     "ibrl_sac": "IBRL_SAC",
     "drlr": "Ours_SAC",
 }
-DEFAULTS: dict[str, Any] = {"out": None, "threshold": 0.8, "export": False}
+DEFAULTS: dict[str, Any] = {"out": None, "threshold": 0.8, "export": False, "pairs": "all"}
 
 
 def _fmt(x: float | None, digits: int = 3) -> str:
@@ -164,14 +164,19 @@ def gap_table(groups: dict[str, dict[str, list[Run]]]) -> list[str]:
     return lines
 
 
-def improvement_table(groups: dict[str, dict[str, list[Run]]]) -> list[str]:
+def improvement_table(groups: dict[str, dict[str, list[Run]]], pairs: str = "all") -> list[str]:
+    """P(X > Y) of the return for the pairs of methods ``pairs`` selects
+    (:mod:`drlr.report.pairs`), per task and policy."""
+    methods_of_all = sorted({m for methods in groups.values() for m in methods})
     lines = [
+        describe(pairs, methods_of_all),
+        "",
         "| task | X vs Y | policy | P(X > Y) [95 % CI], final eval return "
         f"| P(X > Y) [95 % CI], mean return of the last {LAST} evaluations |",
         "|---|---|---|---|---|",
     ]
     for task, methods in sorted(groups.items()):
-        for x, y in itertools.combinations(sorted(methods), 2):
+        for x, y in method_pairs(methods, pairs):
             for policy in ("rl", "hybrid"):
                 name = f"eval/{policy}/return"
                 a, b = _finals(methods[x], name), _finals(methods[y], name)
@@ -264,9 +269,15 @@ def protocol_lines(runs: Sequence[Run]) -> list[str]:
 
 
 def write_report(
-    paths: Sequence[str], out: Path, threshold: float = 0.8, export: bool = False
+    paths: Sequence[str],
+    out: Path,
+    threshold: float = 0.8,
+    export: bool = False,
+    pairs: str = "all",
 ) -> Path:
-    """Read ``paths``, write ``report.md``, ``summary.csv`` and the figures into ``out``."""
+    """Read ``paths``, write ``report.md``, ``summary.csv`` and the figures into ``out``;
+    ``pairs``: which pairs of methods the probability table compares (:mod:`drlr.report.pairs`)."""
+    check_pairs(pairs)
     runs, pending = load_runs(paths)
     complete = [r for r in runs if r.complete]
     if not complete:
@@ -347,7 +358,7 @@ def write_report(
         "",
         "## Probability of improvement",
         "",
-        *improvement_table(groups),
+        *improvement_table(groups, pairs),
         "",
         "## Figures",
         "",
@@ -423,4 +434,6 @@ def report_command(args: Sequence[str]) -> Path:
     if not isinstance(threshold, (int, float)) or isinstance(threshold, bool):
         raise DrlrError(f"threshold={threshold!r}: use a number, e.g. threshold=0.8")
     out = Path(opts["out"] or Path(paths[0]) / "report")
-    return write_report(paths, out, float(threshold), bool(opts["export"]))
+    return write_report(
+        paths, out, float(threshold), bool(opts["export"]), check_pairs(opts["pairs"])
+    )
