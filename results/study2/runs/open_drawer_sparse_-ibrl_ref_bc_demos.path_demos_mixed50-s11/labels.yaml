@@ -1,4 +1,4 @@
 task: open_drawer (sparse)
 method: ibrl ref=bc demos.path=demos/mixed50
 seed: 11
-complete: false
+complete: true
