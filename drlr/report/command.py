@@ -434,6 +434,4 @@ def report_command(args: Sequence[str]) -> Path:
     if not isinstance(threshold, (int, float)) or isinstance(threshold, bool):
         raise DrlrError(f"threshold={threshold!r}: use a number, e.g. threshold=0.8")
     out = Path(opts["out"] or Path(paths[0]) / "report")
-    return write_report(
-        paths, out, float(threshold), bool(opts["export"]), check_pairs(opts["pairs"])
-    )
+    return write_report(paths, out, float(threshold), bool(opts["export"]), opts["pairs"])

@@ -74,15 +74,23 @@ def run_sweep(args: Sequence[str], command: Sequence[str] = ()) -> int:
     else:
         launcher = LocalLauncher(sweep_dir, grid, cores, jobs)
     results = launcher.run(todo, report)
-    print(_summary(sweep_dir, grid, results))
-    return 0 if all(cell_state(sweep_dir / c.name) == "complete" for c in grid.cells) else 1
+    final = {c.name: cell_state(sweep_dir / c.name) for c in grid.cells}
+    print(_summary(sweep_dir, grid, results, final))
+    return 0 if all(state == "complete" for state in final.values()) else 1
 
 
-def _summary(sweep_dir: Path, grid: Grid, results: Sequence[CellResult]) -> str:
-    """The sweep's last line, from the cells' state on disk now: a cell another process was
-    running may have completed meanwhile, and one still running is not this sweep's failure."""
+def _summary(
+    sweep_dir: Path,
+    grid: Grid,
+    results: Sequence[CellResult],
+    states: dict[str, str] | None = None,
+) -> str:
+    """The sweep's last line, from the cells' state on disk now (``states``, read here when not
+    given): a cell another process was running may have completed meanwhile, and one still
+    running is not this sweep's failure."""
     elsewhere = {r.cell.name for r in results if r.status == "skipped"}
-    states = {c.name: cell_state(sweep_dir / c.name) for c in grid.cells}
+    if states is None:
+        states = {c.name: cell_state(sweep_dir / c.name) for c in grid.cells}
     complete = sum(state == "complete" for state in states.values())
     running = sum(states[name] != "complete" for name in elsewhere)
     failed = len(grid.cells) - complete - running
