@@ -430,11 +430,11 @@ def test_the_last_three_evaluations_mean_leaves_out_a_shorter_run(tmp_path):
 
 
 def test_a_study_of_more_than_eight_methods_gives_each_its_own_colour():
-    from drlr.report.figures import _colours
+    from drlr.report.figures import colours_of
 
     methods = [f"drlr bc_weight={w}" for w in range(12)]
-    assert len(set(_colours(methods).values())) == 12
-    assert len(set(_colours(methods[:8]).values())) == 8
+    assert len(set(colours_of(methods).values())) == 12
+    assert len(set(colours_of(methods[:8]).values())) == 8
 
 
 def test_the_counted_improvement_is_rliables_metric_on_ties_and_several_tasks():

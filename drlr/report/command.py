@@ -1,4 +1,5 @@
-"""``drlr report <sweep or run dirs>... [out=<dir>] [threshold=0.8] [export=false] [pairs=all]``.
+"""``drlr report <sweep or run dirs>... [out=<dir>] [threshold=0.8] [export=false] [pairs=all]
+[facet=<key>]``.
 
 Aggregates runs over seeds (statistics: :mod:`drlr.report.stats`) and writes into ``out``:
 
@@ -8,7 +9,9 @@ Aggregates runs over seeds (statistics: :mod:`drlr.report.stats`) and writes int
   ``threshold``, censored where never), the probability of improvement between each pair of
   methods (or, with ``pairs=one_change``, each pair that differs in one key), the figures, and the pending cells of the sweeps with their estimated cost;
 - ``summary.csv``: one row per run with the numbers the tables aggregate;
-- the PNG figures of :mod:`drlr.report.figures`;
+- the PNG figures of :mod:`drlr.report.figures`, and with ``facet=<key>`` (``demos.path``) the
+  curves and diagnostics once per value of that key of the method labels
+  (:mod:`drlr.report.facets`);
 - with ``export=true``, ``runs/<task>-<method>-s<seed>/``: each run's small files (config,
   labels, scalar CSVs; no checkpoints or replay), which ``drlr report <out>/runs`` reads again.
 """
@@ -25,6 +28,7 @@ import numpy as np
 from drlr import DrlrError
 from drlr.files.paths import safe_name
 from drlr.report.deployed import LAST, deployed_table, last_mean
+from drlr.report.facets import check_facet, facet_figures, facet_lines
 from drlr.report.figures import diagnostics, learning_curves, sample_efficiency, short_names
 from drlr.report.pairs import check_pairs, describe, method_pairs
 from drlr.report.runs import Pending, Run, export_run, load_runs, write_pending
@@ -51,7 +55,13 @@ PAPER_NAMES = {
     "ibrl_sac": "IBRL_SAC",
     "drlr": "Ours_SAC",
 }
-DEFAULTS: dict[str, Any] = {"out": None, "threshold": 0.8, "export": False, "pairs": "all"}
+DEFAULTS: dict[str, Any] = {
+    "out": None,
+    "threshold": 0.8,
+    "export": False,
+    "pairs": "all",
+    "facet": None,
+}
 
 
 def _fmt(x: float | None, digits: int = 3) -> str:
@@ -274,9 +284,12 @@ def write_report(
     threshold: float = 0.8,
     export: bool = False,
     pairs: str = "all",
+    facet: str | None = None,
 ) -> Path:
     """Read ``paths``, write ``report.md``, ``summary.csv`` and the figures into ``out``;
-    ``pairs``: which pairs of methods the probability table compares (:mod:`drlr.report.pairs`)."""
+    ``pairs``: which pairs of methods the probability table compares (:mod:`drlr.report.pairs`);
+    ``facet``: a key of the method labels to draw the figures once per value of
+    (:mod:`drlr.report.facets`)."""
     check_pairs(pairs)
     runs, pending = load_runs(paths)
     complete = [r for r in runs if r.complete]
@@ -284,6 +297,8 @@ def write_report(
         raise DrlrError(
             f"no complete run under {', '.join(map(str, paths))}: nothing to report yet"
         )
+    if facet is not None:
+        check_facet(facet, [r.method for r in complete])
     out.mkdir(parents=True, exist_ok=True)
     groups = _groups(complete)
     short = short_names([r.method for r in complete])
@@ -298,6 +313,8 @@ def write_report(
         diagnostics(t, rs, out / f"diagnostics-{safe_name(t)}.png", short)
         for t, rs in _by_task(complete)
     ]
+    if facet is not None:
+        figures += [f for t, rs in _by_task(complete) for f in facet_figures(t, rs, facet, out)]
     _write_summary(complete, out / "summary.csv", threshold)
     if export:
         for run in runs:
@@ -368,6 +385,7 @@ def write_report(
         "|---|---|",
         *[f"| {name} | `{method}` |" for method, name in sorted(short.items(), key=lambda x: x[1])],
         "",
+        *facet_lines(complete, facet),
         *[f"![{f.stem}]({f.name})" for f in figures],
         "",
         "## Pending cells",
@@ -434,4 +452,6 @@ def report_command(args: Sequence[str]) -> Path:
     if not isinstance(threshold, (int, float)) or isinstance(threshold, bool):
         raise DrlrError(f"threshold={threshold!r}: use a number, e.g. threshold=0.8")
     out = Path(opts["out"] or Path(paths[0]) / "report")
-    return write_report(paths, out, float(threshold), bool(opts["export"]), opts["pairs"])
+    return write_report(
+        paths, out, float(threshold), bool(opts["export"]), opts["pairs"], opts["facet"]
+    )

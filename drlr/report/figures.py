@@ -22,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
+from drlr.report.pairs import label_keys
 from drlr.report.runs import Run
 from drlr.report.stats import bootstrap_band, first_reaching
 
@@ -51,13 +52,19 @@ def references(runs: Sequence[Run]) -> dict[str, list[Run]]:
     """The runs grouped by the reference policy they start from, each group named for its
     legend. Runs share a reference where their ``ref`` section, ``demos.path`` and
     ``reference.checkpoint`` are equal (the reference is trained, or loaded, from these alone,
-    whatever the algo). The name is ``<ref kind> on <demos>`` (``bc on demos/expert``), numbered
-    where two references would otherwise share it."""
+    whatever the algo). The demos are those the method label names where it sets
+    ``demos.path`` (a run relabelled as trained on a copy of its data shares that copy's
+    marker), else the config's. The name is ``<ref kind> on <demos>`` (``bc on
+    demos/expert``), numbered where two references would otherwise share it."""
     groups: dict[str, list[Run]] = {}
     names: dict[str, str] = {}
     for run in runs:
         ref = run.config.get("ref") or {}
-        demos = (run.config.get("demos") or {}).get("path") or "the task's demos"
+        demos = (
+            label_keys(run.method).get("demos.path")
+            or (run.config.get("demos") or {}).get("path")
+            or "the task's demos"
+        )
         checkpoint = (run.config.get("reference") or {}).get("checkpoint")
         key = json.dumps([ref, demos, checkpoint], sort_keys=True, default=str)
         name = f"{ref.get('kind', 'reference')} on {demos}"
@@ -175,7 +182,7 @@ def _legend(fig, axes) -> None:
         )
 
 
-def _colours(methods: Sequence[str]) -> dict[str, str]:
+def colours_of(methods: Sequence[str]) -> dict[str, str]:
     """A colour per method: eight strong ones, or Matplotlib's 20 of ``tab20`` for more methods,
     so that no two methods of a study share one (up to 20)."""
     cycle = ["#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#17becf", "#7f7f7f"]
@@ -202,25 +209,36 @@ def _finish(fig, path: Path) -> Path:
     return path
 
 
-def _panels(runs: Sequence[Run], short: dict[str, str] | None = None):
-    """A 2 x 2 figure, the runs grouped by method, a colour and a legend name per method
-    (``short``, else :func:`short_names` of these runs)."""
+def _panels(
+    runs: Sequence[Run],
+    short: dict[str, str] | None = None,
+    colours: dict[str, str] | None = None,
+):
+    """A 2 x 2 figure, the runs grouped by method, a colour (``colours``, else
+    :func:`colours_of` these runs) and a legend name per method (``short``, else
+    :func:`short_names` of these runs)."""
     fig, axes = _plt().subplots(2, 2, figsize=FIGSIZE, dpi=DPI)
     groups = _by_method(runs)
-    return fig, axes, groups, _colours(groups), short or short_names(list(groups))
+    return fig, axes, groups, colours or colours_of(groups), short or short_names(list(groups))
 
 
 def learning_curves(
-    task: str, runs: Sequence[Run], path: Path, short: dict[str, str] | None = None
+    task: str,
+    runs: Sequence[Run],
+    path: Path,
+    short: dict[str, str] | None = None,
+    colours: dict[str, str] | None = None,
+    title: str | None = None,
 ) -> Path:
-    """``short``: legend names by method (default :func:`short_names` of these runs)."""
-    fig, axes, groups, colours, short = _panels(runs, short)
-    for ax, (name, title) in zip(axes.flat, CURVES, strict=True):
+    """``short``, ``colours``: legend names and colours by method (default :func:`short_names`
+    and :func:`colours_of` these runs); ``title``: what the figure shows (default the task)."""
+    fig, axes, groups, colours, short = _panels(runs, short, colours)
+    for ax, (name, panel) in zip(axes.flat, CURVES, strict=True):
         for method, group in sorted(groups.items()):
             _band(ax, group, name, colours[method], short[method])
         if "hybrid" in name:  # the reference alone, evaluated before RL starts (frame 0)
             _reference_markers(ax, runs, name.rsplit("/", 1)[1])
-        ax.set_title(title, fontsize=10)
+        ax.set_title(panel, fontsize=10)
         ax.set_xlabel("env frames")
         ax.grid(alpha=0.3)
         if "success" in name:
@@ -235,7 +253,7 @@ def learning_curves(
                 va="center",
                 color="0.4",
             )
-    fig.suptitle(f"{task}: mean over seeds, 95 % bootstrap band")
+    fig.suptitle(f"{title or task}: mean over seeds, 95 % bootstrap band")
     fig.tight_layout(rect=(0, 0, LEGEND_LEFT, 1))
     _legend(fig, axes.flat)
     return _finish(fig, path)
@@ -276,17 +294,23 @@ def sample_efficiency(
 
 
 def diagnostics(
-    task: str, runs: Sequence[Run], path: Path, short: dict[str, str] | None = None
+    task: str,
+    runs: Sequence[Run],
+    path: Path,
+    short: dict[str, str] | None = None,
+    colours: dict[str, str] | None = None,
+    title: str | None = None,
 ) -> Path:
-    fig, axes, groups, colours, short = _panels(runs, short)
-    for ax, (names, title) in zip(axes.flat, DIAGNOSTICS, strict=True):
+    """The paper's diagnostics; ``short``, ``colours``, ``title`` as in :func:`learning_curves`."""
+    fig, axes, groups, colours, short = _panels(runs, short, colours)
+    for ax, (names, panel) in zip(axes.flat, DIAGNOSTICS, strict=True):
         for method, group in sorted(groups.items()):
             for name, style in zip(names, ("-", "--"), strict=False):
                 _band(ax, group, name, colours[method], short[method], style)
-        ax.set_title(title, fontsize=10)
+        ax.set_title(panel, fontsize=10)
         ax.set_xlabel("env frames")
         ax.grid(alpha=0.3)
-    fig.suptitle(f"{task}: diagnostics, mean over seeds, 95 % bootstrap band")
+    fig.suptitle(f"{title or task}: diagnostics, mean over seeds, 95 % bootstrap band")
     fig.tight_layout(rect=(0, 0, LEGEND_LEFT, 1))
     _legend(fig, axes.flat)
     return _finish(fig, path)
