@@ -87,7 +87,8 @@ def test_facet_figures_keep_each_methods_name_and_colour_and_their_own_reference
         "diagnostics-bucket_loading-demos.path-demos_noisy.png",
     ]
     expert, noisy = drawn[:2]
-    assert expert._suptitle.get_text().startswith("bucket_loading, demos.path=demos/expert:")
+    for fig, value in zip(drawn, ("expert", "noisy", "expert", "noisy"), strict=True):
+        assert fig._suptitle.get_text().startswith(f"bucket_loading, demos.path=demos/{value}:")
 
     def legend(fig):
         return [t.get_text() for t in fig.legends[0].get_texts()]
