@@ -1,4 +1,4 @@
 task: open_drawer (sparse)
 method: ibrl ref=td3bc demos.path=demos/expert
 seed: 12
-complete: false
+complete: true

@@ -1,0 +1,4 @@
+task: open_drawer (sparse)
+method: ibrl ref=bc demos.path=demos/expert
+seed: 12
+complete: true
