@@ -20,6 +20,7 @@ Commands (run from the project root)::
 
     python tests/learning_golden.py --add-machine   # this machine's full runs, next to the others
     python tests/learning_golden.py --all           # everything anew, other machines dropped
+    python tests/learning_golden.py --add-algos     # the ALGOS not recorded yet (early + this machine)
 
 ``--add-machine`` is for a machine (or an ``ATEN_CPU_CAPABILITY``) with no entry yet: run it at a
 commit whose maths you trust (the last landed one), then make your change. ``--all`` is only for
@@ -48,7 +49,20 @@ from drlr.config import compose  # noqa: E402
 from drlr.run.training import TrainingRun  # noqa: E402
 
 GOLDEN_PATH = Path(__file__).parent / "data" / "learning_golden.json"
-ALGOS = ("sac", "drlr", "ibrl_sac", "rlpd", "td3", "ibrl", "drlr_td3")
+PAPER_ALGOS = ("sac", "drlr", "ibrl_sac", "rlpd", "td3", "ibrl", "drlr_td3")
+# The actor terms beyond the paper, each run as ``algo`` with ``overrides`` (warm-ups shortened so
+# that the actor updates within the run): the BC term's filter, target and anneal, TD3+BC's
+# normalisation, the demo rows in the critic, pi's pretraining and the critic warm-up.
+VARIANTS = {
+    "drlr_plus": ("drlr_plus", ("algo.pretrain_steps=20", "algo.critic_warmup_steps=20")),
+    "drlr_qfilter": ("drlr_qfilter", ()),
+    "drlr_bc_demos": (
+        "drlr",
+        ("algo.bc_weight=2", "algo.bc_target=demos", "algo.bc_anneal=selection"),
+    ),
+    "ibrl_bc": ("ibrl", ("algo.bc_weight=1", "algo.bc_filter=none", "algo.q_normalize=2.5")),
+}
+ALGOS = (*PAPER_ALGOS, *VARIANTS)
 EARLY_FRAMES = 100  # 50 warm-up frames, then 50 frames of updates (250 at UTD 5)
 FULL_FRAMES = 300
 OVERRIDES = [
@@ -123,13 +137,17 @@ def _fingerprint(run: TrainingRun) -> dict[str, list[float]]:
 
 
 def record(algo: str, root: Path, frames: int = FULL_FRAMES, extra: tuple[str, ...] = ()) -> dict:
-    """Train ``algo`` for ``frames`` Pendulum frames under ``root``: its scalars and weights.
+    """Train ``algo`` (a name of :data:`ALGOS`) for ``frames`` Pendulum frames under ``root``: its
+    scalars and weights.
 
     ``extra``: more overrides (they name the run dir too, so runs that differ do not collide)."""
+    name = algo
+    algo, variant = VARIANTS.get(name, (name, ()))
+    extra = (*variant, *extra)
     demos = root / "demos.npz"
     if not demos.exists():
         write_pendulum_demos(demos)
-    run_dir = root / "-".join((algo, str(frames), *extra)).replace("=", "_")
+    run_dir = root / "-".join((name, str(frames), *extra)).replace("=", "_")
     base = [
         *OVERRIDES,
         f"total_frames={frames}",
@@ -145,10 +163,10 @@ def record(algo: str, root: Path, frames: int = FULL_FRAMES, extra: tuple[str, .
     return {"scalars": _scalars(run_dir), "weights": _fingerprint(run)}
 
 
-def record_all(frames: int) -> dict[str, dict]:
+def record_all(frames: int, names: tuple[str, ...] = ALGOS) -> dict[str, dict]:
     torch.set_num_threads(1)
     with tempfile.TemporaryDirectory() as tmp:
-        return {algo: record(algo, Path(tmp), frames) for algo in ALGOS}
+        return {name: record(name, Path(tmp), frames) for name in names}
 
 
 def load() -> dict:
@@ -164,7 +182,21 @@ def main(argv: list[str] | None = None) -> None:
     which = parser.add_mutually_exclusive_group(required=True)
     which.add_argument("--add-machine", action="store_true", help="record this machine's full runs")
     which.add_argument("--all", action="store_true", help="record everything anew")
+    which.add_argument(
+        "--add-algos",
+        action="store_true",
+        help="record the ALGOS with no entry yet: their early runs and this machine's full runs",
+    )
     args = parser.parse_args(argv)
+    if args.add_algos:
+        golden = load()
+        missing = tuple(name for name in ALGOS if name not in golden["early"])
+        golden["early"].update(record_all(EARLY_FRAMES, missing))
+        entry = golden["full"].setdefault(machine_key(), {"machine": machine(), "runs": {}})
+        entry["runs"].update(record_all(FULL_FRAMES, missing))
+        save(golden)
+        print(f"{GOLDEN_PATH}: early and full runs of {', '.join(missing) or 'nothing'}")
+        return
     golden = load() if args.add_machine else {"full": {}}
     if args.all:
         golden["early"] = record_all(EARLY_FRAMES)

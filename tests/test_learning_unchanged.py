@@ -56,6 +56,11 @@ def test_first_gradient_steps_as_recorded_on_any_cpu(algo, root):
 @pytest.mark.parametrize("algo", ALGOS)
 def test_full_curves_as_recorded_on_this_machine(algo, root):
     entry = GOLDEN["full"].get(machine_key())
+    if entry is not None and algo not in entry["runs"]:
+        pytest.skip(
+            f"no full curves of {algo} recorded for this machine ({machine()}); at a commit whose "
+            "maths you trust, run `python tests/learning_golden.py --add-algos` to record them"
+        )
     if entry is None:
         pytest.skip(
             f"no full curves recorded for this machine ({machine()}); at a commit whose maths you "
