@@ -23,7 +23,8 @@ the critic) on both families; ``drlr_qfilter`` is DRLR with both.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
 from functools import partial
 from typing import Any
 
@@ -32,6 +33,7 @@ from torchrl.data import Bounded
 from torchrl.objectives import ValueEstimators
 
 from drlr import DrlrError
+from drlr.config.loss_options import LossOptions
 from drlr.diagnostics import DemoGaussian
 from drlr.losses.drlr import DRLRLoss
 from drlr.losses.factory import (
@@ -48,27 +50,25 @@ from drlr.losses.factory import (
 from drlr.losses.ibrl import IBRLLoss
 from drlr.losses.target_update import FusedSoftUpdate
 from drlr.modules.nets import make_critic, make_deterministic_actor, make_sac_actor
-from drlr.modules.standardize import Standardize
+from drlr.modules.standardize import OBS_NORMS, Standardize
 from drlr.selection import (
     METRICS,
     NEAREST_DEMOS,
-    NONE,
     ActionSelector,
     InferenceMode,
     Selection,
-    get_rule,
 )
 
 
-def _check_rule_context(algo_cfg: Mapping[str, Any], ctx: BuildContext, rule: str) -> None:
+def _check_rule_context(algo_cfg: Mapping[str, Any], ctx: BuildContext, sel: Selection) -> None:
     """A rule's reference policy and demo states are there, or one line says which is missing."""
-    if get_rule(rule).side != NONE and ctx.reference is None:
+    if sel.selects and ctx.reference is None:
         raise DrlrError(
             f"algo {algo_cfg['name']!r} needs a reference policy: pass ref=... or ref_ckpt=..."
         )
-    if get_rule(rule).needs_demo_states and ctx.demo_states is None:
+    if sel.needs_demo_states and ctx.demo_states is None:
         raise DrlrError(
-            f"algo {algo_cfg['name']!r} (rule {rule!r}) needs demonstrations: pass demos=..."
+            f"algo {algo_cfg['name']!r} (rule {sel.rule!r}) needs demonstrations: pass demos=..."
         )
 
 
@@ -78,36 +78,26 @@ def bootstrap_rule(algo_cfg: Mapping[str, Any]) -> str:
     return algo_cfg.get("bootstrap_rule") or algo_cfg.get("rule", "none")
 
 
-def _selection(algo_cfg: Mapping[str, Any], ctx: BuildContext) -> Selection:
-    """The acting selector's :class:`~drlr.selection.Selection` (``rule`` = ``algo.rule``); the
-    loss takes it with its own rule (:func:`_loss_selection`). Validates the context."""
-    rule = algo_cfg.get("rule", "none")
+def _selections(algo_cfg: Mapping[str, Any], ctx: BuildContext) -> tuple[Selection, Selection]:
+    """The acting selector's :class:`~drlr.selection.Selection` (``algo.rule``) and the loss's:
+    the same settings with the bootstrap's rule (:func:`bootstrap_rule`), and, with demo rows in
+    the batch (``demo_batch_size`` > 0), the comparison reading those instead of drawing states.
+    Validates the context of both."""
     metric = algo_cfg.get("metric", "euclidean")
     if metric not in METRICS:
         raise DrlrError(f"unknown metric {metric!r}: choose one of {list(METRICS)}")
-    for name in dict.fromkeys((rule, bootstrap_rule(algo_cfg))):
-        _check_rule_context(algo_cfg, ctx, name)
-    whitener = None
-    uses_nearest = NEAREST_DEMOS in (get_rule(rule).side, get_rule(bootstrap_rule(algo_cfg)).side)
-    if uses_nearest and metric == "mahalanobis":
-        whitener = DemoGaussian(ctx.demo_states, algo_cfg.get("ridge", 1e-3)).whitener
-    return Selection.from_config(algo_cfg, whitener).replace(rule=rule)
-
-
-def _loss_selection(algo_cfg: Mapping[str, Any], sel: Selection) -> Selection:
-    """The loss's selection: the acting one with the bootstrap's rule; with demo rows in the
-    batch (``demo_batch_size`` > 0) the comparison reads those instead of drawing states."""
+    acting = Selection.from_config(algo_cfg).replace(rule=algo_cfg.get("rule", "none"))
     use_batch_demos = algo_cfg.get("demo_batch_size", 0) > 0
-    return sel.replace(
+    loss = acting.replace(
         rule=bootstrap_rule(algo_cfg),
-        compare_batch_size=0 if use_batch_demos else sel.compare_batch_size,
+        compare_batch_size=0 if use_batch_demos else acting.compare_batch_size,
     )
-
-
-def _loss_reference(algo_cfg: Mapping[str, Any], ctx: BuildContext):
-    """The reference policy the loss holds: where its bootstrap rule or the acting rule uses one."""
-    rules = (algo_cfg.get("rule", "none"), bootstrap_rule(algo_cfg))
-    return ctx.reference if any(get_rule(r).side != NONE for r in rules) else None
+    for sel in (acting, loss):
+        _check_rule_context(algo_cfg, ctx, sel)
+    if metric == "mahalanobis" and NEAREST_DEMOS in (acting.side, loss.side):
+        whitener = DemoGaussian(ctx.demo_states, algo_cfg.get("ridge", 1e-3)).whitener
+        acting, loss = acting.replace(whitener=whitener), loss.replace(whitener=whitener)
+    return acting, loss
 
 
 def _demo_gaussian(algo_cfg: Mapping[str, Any], ctx: BuildContext) -> DemoGaussian | None:
@@ -124,7 +114,7 @@ def _critics(algo_cfg: Mapping[str, Any], obs_dim: int, act_dim: int, default_n:
 
 
 def _policies(
-    algo_cfg, loss, rl_policy, actor, ctx, sel
+    loss, rl_policy, actor, ctx, sel
 ) -> tuple[TensorDictModuleBase, TensorDictModuleBase, dict[str, TensorDictModuleBase]]:
     """Exploration policy, the RL policy evaluated alone, and every policy evaluation runs.
 
@@ -132,7 +122,7 @@ def _policies(
     ``rl`` (pi's deterministic action: what is deployed) and, with a reference policy, ``hybrid``
     (the selector under deterministic exploration, which adds no noise: IBRL's evaluation).
     """
-    if get_rule(sel.rule).side == NONE:
+    if not sel.selects:
         return rl_policy, actor, {"rl": actor}
     selector = ActionSelector(
         rl_policy,
@@ -146,34 +136,21 @@ def _policies(
     return selector, actor, {"rl": actor, "hybrid": selector}
 
 
-def _beyond_paper(algo_cfg: Mapping[str, Any]) -> dict[str, Any]:
-    """The loss options beyond the paper (absent keys: off, as in the paper)."""
-    demos_in_critic = bool(algo_cfg.get("demos_in_critic", False))
-    if demos_in_critic and not algo_cfg.get("demo_batch_size", 0):
+def _loss_options(algo_cfg: Mapping[str, Any]) -> LossOptions:
+    """The loss's :class:`~drlr.config.loss_options.LossOptions`, read from the algo config."""
+    options = LossOptions.from_config(algo_cfg)
+    if options.demos_in_critic and not algo_cfg.get("demo_batch_size", 0):
         raise DrlrError(
             f"algo {algo_cfg['name']!r}: demos_in_critic needs demo rows in the batch: set demo_batch_size > 0"
         )
-    return {
-        "demos_in_critic": demos_in_critic,
-        "bc_weight": float(algo_cfg.get("bc_weight", 0.0)),
-        "bc_anneal": algo_cfg.get("bc_anneal", "none"),
-    }
+    return options
 
 
-def _with_bc(groups: dict[str, OptimizerGroup], loss, algo_cfg) -> dict[str, OptimizerGroup]:
-    """The actor optimiser also steps on ``loss_bc`` when the loss computes it; the actor terms'
-    options (``bc_filter``, ``q_normalize``, ``bc_target``) are set on the loss."""
-    loss.configure_actor_terms(
-        algo_cfg.get("bc_filter") or "q",
-        float(algo_cfg.get("q_normalize") or 0.0),
-        algo_cfg.get("bc_target") or "reference",
-    )
-    if loss.bc_weight > 0:
+def _bc_in_actor_step(groups: dict[str, OptimizerGroup], loss) -> dict[str, OptimizerGroup]:
+    """The actor optimiser also steps on ``loss_bc`` when the loss computes it."""
+    if loss.options.bc_weight > 0:
         groups["actor"].loss_keys = [*groups["actor"].loss_keys, "loss_bc"]
     return groups
-
-
-OBS_NORMS = ("none", "demo")
 
 
 def _actor_input(algo_cfg: Mapping[str, Any], obs_dim: int, ctx: BuildContext):
@@ -207,99 +184,104 @@ def _target_entropy(algo_cfg: Mapping[str, Any], act_dim: int) -> float | str:
     return -act_dim / 2 if value == "half" else value
 
 
-def _sac_family(
-    name: str, algo_cfg, obs_dim: int, action_spec: Bounded, ctx: BuildContext
-) -> Algorithm:
-    """DRLRLoss-based methods (drlr, ibrl_sac, rlpd)."""
-    sel = _selection(algo_cfg, ctx)
-    act_dim = action_spec.shape[-1]
-    actor = make_sac_actor(
-        obs_dim,
-        action_spec,
-        net_config(algo_cfg.get("actor_net")),
-        _actor_input(algo_cfg, obs_dim, ctx),
-    )
+@dataclass(frozen=True)
+class Family:
+    """What tells the two loss families apart when a method is built (:func:`build_method`).
+
+    Attributes:
+        loss: the loss class (:class:`DRLRLoss` or :class:`IBRLLoss`).
+        make_actor: pi's network builder ``(obs_dim, action_spec, net_config, first_layer)``.
+        critics: the default ensemble size (``algo.num_qvalue_nets`` overrides it).
+        actor_update_interval: the default of ``algo.actor_update_interval``.
+        loss_kwargs: the base loss's own keywords, ``(algo_cfg, act_dim, ctx) -> dict``.
+        acting: ``(algo_cfg, actor, action_spec) -> (exploration, deterministic)``: pi as it acts
+            in the collectors and as it is evaluated alone.
+        optimizers: ``(loss, algo_cfg, actor_interval) -> {name: OptimizerGroup}``.
+    """
+
+    loss: type
+    make_actor: Callable[..., TensorDictModuleBase]
+    critics: int
+    actor_update_interval: int
+    loss_kwargs: Callable[[Mapping[str, Any], int, BuildContext], dict[str, Any]]
+    acting: Callable[..., tuple[TensorDictModuleBase, TensorDictModuleBase]]
+    optimizers: Callable[..., dict[str, OptimizerGroup]]
+
+
+def _sac_loss_kwargs(algo_cfg, act_dim: int, ctx: BuildContext) -> dict[str, Any]:
     alpha, fixed = resolve_entropy(algo_cfg, ctx.task_defaults)
-    loss = DRLRLoss(
-        actor,
-        _critics(algo_cfg, obs_dim, act_dim, 2),
-        _loss_reference(algo_cfg, ctx),
-        demo_states=ctx.demo_states,
-        demos_in_loss=algo_cfg.get("demos_in_loss", False),
-        actor_q_reduction=algo_cfg.get("actor_q_reduction", "min"),
-        loss_function=algo_cfg.get("loss_function", "l2"),
-        alpha_init=alpha,
-        fixed_alpha=fixed,
-        target_entropy=_target_entropy(algo_cfg, act_dim),
-        action_spec=action_spec,
-        selection=_loss_selection(algo_cfg, sel),
-        **_beyond_paper(algo_cfg),
-    )
-    loss.make_value_estimator(ValueEstimators.TD0, gamma=algo_cfg["gamma"])
-    updater = FusedSoftUpdate(loss, tau=algo_cfg["tau"])  # before the selector reads the targets
-    exploration, evaluation, eval_policies = _policies(algo_cfg, loss, actor, actor, ctx, sel)
-    return Algorithm(
-        name=name,
-        loss=loss,
-        exploration_policy=exploration,
-        eval_policy=evaluation,
-        optimizers=_critic_warmup(
-            _with_bc(
-                sac_optimizers(loss, algo_cfg, algo_cfg.get("actor_update_interval", 1)),
-                loss,
-                algo_cfg,
-            ),
-            algo_cfg,
-        ),
-        tau=algo_cfg["tau"],
-        reads_demo_rows=True,  # the loss weights demo rows itself (no boolean indexing)
-        extras={"demo_gaussian": _demo_gaussian(algo_cfg, ctx), "eval_policies": eval_policies},
-        target_updater=updater,
-    )
+    return {
+        "alpha_init": alpha,
+        "fixed_alpha": fixed,
+        "target_entropy": _target_entropy(algo_cfg, act_dim),
+    }
 
 
-def _td3_family(
-    name: str, algo_cfg, obs_dim: int, action_spec: Bounded, ctx: BuildContext
-) -> Algorithm:
-    """IBRLLoss-based methods (ibrl, drlr_td3)."""
-    sel = _selection(algo_cfg, ctx)
-    act_dim = action_spec.shape[-1]
-    actor = make_deterministic_actor(
-        obs_dim,
-        action_spec,
-        net_config(algo_cfg.get("actor_net")),
-        _actor_input(algo_cfg, obs_dim, ctx),
-    )
-    loss = IBRLLoss(
-        actor,
-        _critics(algo_cfg, obs_dim, act_dim, 5),
-        _loss_reference(algo_cfg, ctx),
-        demo_states=ctx.demo_states,
-        demos_in_loss=algo_cfg.get("demos_in_loss", True),
-        actor_q_reduction=algo_cfg.get("actor_q_reduction", "min"),
-        action_spec=action_spec,
-        policy_noise=algo_cfg["policy_noise"],
-        noise_clip=algo_cfg["noise_clip"],
-        loss_function=algo_cfg.get("loss_function", "l2"),
-        selection=_loss_selection(algo_cfg, sel),
-        **_beyond_paper(algo_cfg),
-    )
-    loss.make_value_estimator(ValueEstimators.TD0, gamma=algo_cfg["gamma"])
-    updater = FusedSoftUpdate(loss, tau=algo_cfg["tau"])  # before the selector reads the targets
+def _td3_loss_kwargs(algo_cfg, act_dim: int, ctx: BuildContext) -> dict[str, Any]:
+    return {"policy_noise": algo_cfg["policy_noise"], "noise_clip": algo_cfg["noise_clip"]}
+
+
+def _sac_acting(algo_cfg, actor, action_spec):
+    """SAC's actor samples while exploring and takes its mean when evaluated."""
+    return actor, actor
+
+
+def _td3_acting(algo_cfg, actor, action_spec):
+    """TD3's actor with constant Gaussian noise while exploring (dropout off while acting)."""
     noise = gaussian_exploration(action_spec, algo_cfg["exploration_std"])
     acting = InferenceMode(actor) if net_config(algo_cfg.get("actor_net")).dropout else actor
-    exploration, evaluation, eval_policies = _policies(
-        algo_cfg, loss, TensorDictSequential(acting, noise), acting, ctx, sel
+    return TensorDictSequential(acting, noise), acting
+
+
+SAC = Family(DRLRLoss, make_sac_actor, 2, 1, _sac_loss_kwargs, _sac_acting, sac_optimizers)
+TD3 = Family(
+    IBRLLoss,
+    make_deterministic_actor,
+    5,
+    2,
+    _td3_loss_kwargs,
+    _td3_acting,
+    actor_critic_optimizers,
+)
+
+
+def build_method(
+    family: Family, name: str, algo_cfg, obs_dim: int, action_spec: Bounded, ctx: BuildContext
+) -> Algorithm:
+    """The method ``name`` of ``family`` from its algo config: pi, the critics, the loss with its
+    :class:`~drlr.selection.Selection` and :class:`~drlr.config.loss_options.LossOptions`, the
+    target updater, the acting and evaluated policies and the optimisers."""
+    sel, loss_sel = _selections(algo_cfg, ctx)
+    act_dim = action_spec.shape[-1]
+    actor = family.make_actor(
+        obs_dim,
+        action_spec,
+        net_config(algo_cfg.get("actor_net")),
+        _actor_input(algo_cfg, obs_dim, ctx),
     )
-    interval = algo_cfg.get("actor_update_interval", 2)
+    loss = family.loss(
+        actor,
+        _critics(algo_cfg, obs_dim, act_dim, family.critics),
+        ctx.reference if sel.selects or loss_sel.selects else None,
+        demo_states=ctx.demo_states,
+        selection=loss_sel,
+        options=_loss_options(algo_cfg),
+        action_spec=action_spec,
+        loss_function=algo_cfg.get("loss_function", "l2"),
+        **family.loss_kwargs(algo_cfg, act_dim, ctx),
+    )
+    loss.make_value_estimator(ValueEstimators.TD0, gamma=algo_cfg["gamma"])
+    updater = FusedSoftUpdate(loss, tau=algo_cfg["tau"])  # before the selector reads the targets
+    rl_policy, acting = family.acting(algo_cfg, actor, action_spec)
+    exploration, evaluation, eval_policies = _policies(loss, rl_policy, acting, ctx, sel)
+    interval = algo_cfg.get("actor_update_interval", family.actor_update_interval)
+    groups = _bc_in_actor_step(family.optimizers(loss, algo_cfg, interval), loss)
     return Algorithm(
         name=name,
         loss=loss,
         exploration_policy=exploration,
         eval_policy=evaluation,
-        optimizers=_critic_warmup(
-            _with_bc(actor_critic_optimizers(loss, algo_cfg, interval), loss, algo_cfg), algo_cfg
-        ),
+        optimizers=_critic_warmup(groups, algo_cfg),
         tau=algo_cfg["tau"],
         reads_demo_rows=True,  # the loss weights demo rows itself (no boolean indexing)
         extras={"demo_gaussian": _demo_gaussian(algo_cfg, ctx), "eval_policies": eval_policies},
@@ -310,15 +292,15 @@ def _td3_family(
 # Every method is one of the two loss families; what tells them apart is its algo config
 # (configs/algo/<name>.yaml): the rule, the ensemble, the demo rows, UTD (see the module docstring).
 FAMILIES = {
-    "sac": _sac_family,  # TorchRL's SAC maths, twin critics, no demos
-    "drlr": _sac_family,  # Ours_SAC: the paper's rule in the bootstrap and while acting
-    "drlr_qfilter": _sac_family,  # beyond the paper: drlr + Q-filtered BC + demo rows in the critic
-    "drlr_plus": _sac_family,  # beyond the paper: drlr with pi started at mu and kept near it (study 6)
-    "ibrl_sac": _sac_family,  # IBRL_SAC: IBRL's per-sample rule
-    "rlpd": _sac_family,  # 50/50 demo/online batches, LayerNorm ensemble, no reference
-    "td3": _td3_family,  # TorchRL's TD3 maths, Gaussian exploration, no demos
-    "ibrl": _td3_family,  # IBRL_TD3: RED-Q ensemble, IBRL's rule
-    "drlr_td3": _td3_family,  # Ours_TD3: IBRL's TD3 settings, DRLR's rule
+    "sac": SAC,  # TorchRL's SAC maths, twin critics, no demos
+    "drlr": SAC,  # Ours_SAC: the paper's rule in the bootstrap and while acting
+    "drlr_qfilter": SAC,  # beyond the paper: drlr + Q-filtered BC + demo rows in the critic
+    "drlr_plus": SAC,  # beyond the paper: drlr with pi started at mu and kept near it (study 6)
+    "ibrl_sac": SAC,  # IBRL_SAC: IBRL's per-sample rule
+    "rlpd": SAC,  # 50/50 demo/online batches, LayerNorm ensemble, no reference
+    "td3": TD3,  # TorchRL's TD3 maths, Gaussian exploration, no demos
+    "ibrl": TD3,  # IBRL_TD3: RED-Q ensemble, IBRL's rule
+    "drlr_td3": TD3,  # Ours_TD3: IBRL's TD3 settings, DRLR's rule
 }
 for _name, _family in FAMILIES.items():
-    register_algorithm(_name)(partial(_family, _name))
+    register_algorithm(_name)(partial(build_method, _family, _name))

@@ -6,17 +6,15 @@ from dataclasses import dataclass
 
 import torch
 from tensordict import TensorDictBase
-from tensordict.nn import TensorDictModuleBase
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 from torchrl.objectives import SACLoss
 from torchrl.objectives.sac import compute_rsample_log_prob
 from torchrl.objectives.utils import distance_loss
 
+from drlr.losses.actor_terms import ACTOR_TERM_KEYS
 from drlr.losses.bootstrap import BootstrapSelectionMixin, SelectionKeys
 from drlr.modules.tanh_gaussian import TanhGaussianHead
-from drlr.selection import Selection, ensemble_q
-
-ACTOR_Q_REDUCTIONS = ("min", "mean")
+from drlr.selection import ensemble_q
 
 
 class DRLRLoss(BootstrapSelectionMixin, SACLoss):
@@ -35,7 +33,9 @@ class DRLRLoss(BootstrapSelectionMixin, SACLoss):
     Q'(s_{t+1}, pi(s_{t+1})) over the online rows, else the RL sample). Q' is the min over the twin
     target heads, or over a random pair of an ensemble (``num_min``). The rule and its settings
     come as one :class:`~drlr.selection.Selection` (``selection=``; ``rule="..."`` alone is a
-    shortcut, default ``"drlr"``). Notes:
+    shortcut, default ``"drlr"``); the options of the loss terms as one
+    :class:`~drlr.config.loss_options.LossOptions` (``options=``; the names below are its fields).
+    Notes:
 
     - the entropy term always uses the log-prob of the RL sample, even when mu's action wins; the
       authors' code does so and this loss keeps it;
@@ -48,8 +48,9 @@ class DRLRLoss(BootstrapSelectionMixin, SACLoss):
     critic on the demo rows too (RLPD's symmetric sampling; they still serve the comparison, the
     actor and temperature stay on the online rows); ``bc_weight`` > 0 adds the Q-filtered
     behaviour-cloning term ``loss_bc`` of Nair et al. 2018 for the actor (see
-    :meth:`~drlr.losses.bootstrap.BootstrapSelectionMixin._bc_loss`; ``bc_anneal``), logged with
-    ``bc_filtered``.
+    :meth:`~drlr.losses.actor_terms.ActorTermsMixin._bc_loss`; ``bc_anneal``, ``bc_filter``,
+    ``bc_target``), logged with ``bc_filtered``; ``q_normalize`` scales the actor's RL term as
+    TD3+BC does.
 
     Keys (``loss.set_keys``): SACLoss's, plus ``is_demo`` (``[B, 1]`` bool, True on demo rows of
     the mixed batch) and ``observation`` (the state read by the reference and critic).
@@ -87,39 +88,16 @@ class DRLRLoss(BootstrapSelectionMixin, SACLoss):
     default_keys = _AcceptedKeys
     tensor_keys: _AcceptedKeys
     # what skip_actor_terms leaves out
-    actor_output_keys = ("loss_actor", "loss_alpha", "entropy", "loss_bc", "bc_filtered")
+    actor_output_keys = ("loss_actor", "loss_alpha", "entropy", *ACTOR_TERM_KEYS)
+    default_rule = "drlr"
+    demos_train_by_default = False
+    actor_q_reductions = ("min", "mean")
 
-    def __init__(
-        self,
-        actor_network: TensorDictModuleBase,
-        qvalue_network: TensorDictModuleBase | list[TensorDictModuleBase],
-        reference: TensorDictModuleBase | None = None,
-        *,
-        rule: str | None = None,
-        selection: Selection | None = None,
-        demo_states: torch.Tensor | None = None,
-        demos_in_loss: bool = False,
-        actor_q_reduction: str = "min",
-        demos_in_critic: bool = False,
-        bc_weight: float = 0.0,
-        bc_anneal: str = "none",
-        **sac_kwargs,
-    ) -> None:
-        sac_kwargs = self._base_kwargs(
-            qvalue_network, sac_kwargs, actor_q_reduction, ACTOR_Q_REDUCTIONS
-        )
-        super().__init__(actor_network, qvalue_network, **sac_kwargs)
-        self.actor_q_reduction = actor_q_reduction
+    def __init__(self, *args, **kwargs) -> None:
+        """See :class:`~drlr.losses.bootstrap.BootstrapSelectionMixin` for the arguments
+        (``options``: :class:`~drlr.config.loss_options.LossOptions`), SACLoss's as keywords."""
+        super().__init__(*args, **kwargs)
         self._pi_head = TanhGaussianHead.of(self.actor_network, self.tensor_keys.observation)
-        self._init_selection(
-            reference,
-            Selection.of(selection, rule, default_rule="drlr"),
-            demo_states=demo_states,
-            demos_in_loss=demos_in_loss,
-            demos_in_critic=demos_in_critic,
-            bc_weight=bc_weight,
-            bc_anneal=bc_anneal,
-        )
 
     def _pi_sample(self, tensordict: TensorDictBase) -> tuple[torch.Tensor, torch.Tensor]:
         """A reparameterised action of pi and its log-prob at the rows' observations.
@@ -187,7 +165,7 @@ class DRLRLoss(BootstrapSelectionMixin, SACLoss):
         a, log_prob = self._pi_sample(tensordict)
         obs = tensordict.get(self.tensor_keys.observation)
         q = self._critic_q(self._cached_detached_qvalue_params, obs, a)
-        q = q.min(0)[0] if self.actor_q_reduction == "min" else q.mean(0)
+        q = q.min(0)[0] if self.options.actor_q_reduction == "min" else q.mean(0)
         loss = self._normalized(self._alpha * log_prob - q, q)
         return self._reduce_loss(loss, tensordict=tensordict, weights=weights), {
             "log_prob": log_prob.detach()

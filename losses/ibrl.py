@@ -6,15 +6,12 @@ from dataclasses import dataclass
 
 import torch
 from tensordict import TensorDictBase
-from tensordict.nn import TensorDictModuleBase
 from torchrl.envs.utils import step_mdp
 from torchrl.objectives import TD3Loss
 from torchrl.objectives.utils import distance_loss
 
+from drlr.losses.actor_terms import ACTOR_TERM_KEYS
 from drlr.losses.bootstrap import BootstrapSelectionMixin, SelectionKeys
-from drlr.selection import Selection
-
-ACTOR_Q_REDUCTIONS = ("first", "min", "mean")
 
 
 class IBRLLoss(BootstrapSelectionMixin, TD3Loss):
@@ -33,7 +30,8 @@ class IBRLLoss(BootstrapSelectionMixin, TD3Loss):
     (Boltzmann, ``beta``), or ``"drlr"`` (the paper's Ours_TD3). Q' is the min over a random pair
     of the ``N`` target critics (RED-Q; IBRL uses N = 5) or over both twins; with the IBRL rules
     one random pair selects the action and a fresh pair evaluates it (IBRL's ``q_agent.py``).
-    Time-limit truncation is bootstrapped through. The actor maximises the min over the ensemble
+    Time-limit truncation is bootstrapped through. The options below are fields of
+    :class:`~drlr.config.loss_options.LossOptions` (``options=``). The actor maximises the min over the ensemble
     (``actor_q_reduction="min"``, the default, as IBRL does), the mean (RED-Q) or TD3's first
     critic (``"first"``). Actor dropout and LayerNorm critics come from the networks
     (:class:`drlr.modules.nets.NetConfig`); the target actor runs with dropout as in IBRL. Demo rows
@@ -72,38 +70,10 @@ class IBRLLoss(BootstrapSelectionMixin, TD3Loss):
 
     default_keys = _AcceptedKeys
     tensor_keys: _AcceptedKeys
-    actor_output_keys = ("loss_actor", "loss_bc", "bc_filtered")  # what skip_actor_terms leaves out
-
-    def __init__(
-        self,
-        actor_network: TensorDictModuleBase,
-        qvalue_network: TensorDictModuleBase | list[TensorDictModuleBase],
-        reference: TensorDictModuleBase | None = None,
-        *,
-        rule: str | None = None,
-        selection: Selection | None = None,
-        demo_states: torch.Tensor | None = None,
-        demos_in_loss: bool = True,
-        actor_q_reduction: str = "min",
-        demos_in_critic: bool = False,
-        bc_weight: float = 0.0,
-        bc_anneal: str = "none",
-        **td3_kwargs,
-    ) -> None:
-        td3_kwargs = self._base_kwargs(
-            qvalue_network, td3_kwargs, actor_q_reduction, ACTOR_Q_REDUCTIONS
-        )
-        super().__init__(actor_network, qvalue_network, **td3_kwargs)
-        self.actor_q_reduction = actor_q_reduction
-        self._init_selection(
-            reference,
-            Selection.of(selection, rule, default_rule="ibrl"),
-            demo_states=demo_states,
-            demos_in_loss=demos_in_loss,
-            demos_in_critic=demos_in_critic,
-            bc_weight=bc_weight,
-            bc_anneal=bc_anneal,
-        )
+    actor_output_keys = ("loss_actor", *ACTOR_TERM_KEYS)  # what skip_actor_terms leaves out
+    default_rule = "ibrl"
+    demos_train_by_default = True  # IBRL trains on the demo rows too
+    actor_q_reductions = ("first", "min", "mean")
 
     def actor_loss(self, tensordict: TensorDictBase) -> tuple[torch.Tensor, dict]:
         """-Q(s, pi(s)) over the online rows, Q reduced over the ensemble by ``actor_q_reduction``;
@@ -111,7 +81,8 @@ class IBRLLoss(BootstrapSelectionMixin, TD3Loss):
         if self.skip_actor_terms:
             zero = torch.zeros(tensordict.shape, device=tensordict.device)
             return zero.mean(), {"state_action_value_actor": zero}
-        if self.actor_q_reduction == "first":
+        reduction = self.options.actor_q_reduction
+        if reduction == "first":
             return super().actor_loss(tensordict)
         td = tensordict.select(*self.actor_network.in_keys, strict=False)
         with self.actor_network_params.to_module(self.actor_network, preserve_module_state=False):
@@ -121,7 +92,7 @@ class IBRLLoss(BootstrapSelectionMixin, TD3Loss):
         )
         q = self._vmap_qvalue_network00(td, self._cached_detach_qvalue_network_params)
         q = q.get(self.tensor_keys.state_action_value).squeeze(-1)
-        q_red = q.mean(0) if self.actor_q_reduction == "mean" else q.min(0)[0]
+        q_red = q.mean(0) if reduction == "mean" else q.min(0)[0]
         weights = self._maybe_get_priority_weight(tensordict)
         loss = self._reduce_loss(
             self._normalized(-q_red, q_red), tensordict=tensordict, weights=weights

@@ -6,6 +6,8 @@ from tensordict.nn import TensorDictModule
 from torch import nn
 from torchrl.modules import ValueOperator
 
+from drlr.config.loss_options import LossOptions
+
 # Q_k(s, a) = u_k . s + v_k a + b_k, two heads (the loss tests' twin critics)
 HEADS = [([1.0, 0.0], 1.0, 0.0), ([0.0, 1.0], -1.0, 0.5)]
 
@@ -66,3 +68,9 @@ def batch():
         },
         [n],
     )
+
+
+def with_options(kwargs: dict) -> dict:
+    """A loss's keywords with the :class:`LossOptions` fields among them moved into ``options=``."""
+    options = {k: kwargs.pop(k) for k in list(kwargs) if k in LossOptions.names()}
+    return {**kwargs, "options": LossOptions(**options)}

@@ -581,9 +581,9 @@ def test_the_battery_has_at_least_40_cases():
 def test_schema_choices_match_the_code_that_reads_them():
     from drlr.collectors.factory import COLLECTOR_KINDS
     from drlr.config import schema as s
+    from drlr.config.schema import LOGGER_BACKENDS as BACKENDS
     from drlr.data import REPLAY_STORAGES
     from drlr.reference.policy import KINDS
-    from drlr.run.loggers import BACKENDS
     from drlr.selection import METRICS, rule_names
 
     def accepted(model, key, values):

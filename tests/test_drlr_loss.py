@@ -2,7 +2,7 @@
 
 import pytest
 import torch
-from fixed_nets import HEADS, Const, batch, critic, q_by_hand
+from fixed_nets import HEADS, Const, batch, critic, q_by_hand, with_options
 from tensordict.nn import TensorDictModule
 from torchrl.data import Bounded
 from torchrl.envs.utils import ExplorationType, set_exploration_type
@@ -22,7 +22,7 @@ def make(rule="drlr", heads=HEADS, **kw):
     actor = make_sac_actor(2, SPEC, NetConfig(hidden=(8,)))
     reference = TensorDictModule(Const(MU), in_keys=["observation"], out_keys=["action"])
     kw = {"alpha_init": ALPHA, "fixed_alpha": True, **kw}
-    loss = DRLRLoss(actor, [critic(*h) for h in heads], reference, rule=rule, **kw)
+    loss = DRLRLoss(actor, [critic(*h) for h in heads], reference, rule=rule, **with_options(kw))
     loss.make_value_estimator(gamma=GAMMA)
     return loss
 
@@ -234,7 +234,7 @@ def test_prefilled_demo_transitions_in_replay_train_like_online_rows():
 
 
 def test_row_split_is_a_slice_for_online_rows_first_else_the_mask():
-    from drlr.losses.bootstrap import _row_split
+    from drlr.losses.demo_rows import _row_split
 
     first = torch.tensor([True, True, True, False, False])
     assert _row_split(first) == (slice(0, 3), slice(3, None))

@@ -3,7 +3,7 @@
 import pytest
 import torch
 import yaml
-from fixed_nets import HEADS, Const, batch, critic, q_by_hand
+from fixed_nets import HEADS, Const, batch, critic, q_by_hand, with_options
 from tensordict import TensorDict
 from tensordict.nn import TensorDictModule
 from torch import nn
@@ -25,7 +25,12 @@ def make(rule="ibrl", heads=HEADS, **kw):
     actor = make_deterministic_actor(2, SPEC, NetConfig(hidden=(8,)))
     kw = {"policy_noise": 0.0, "noise_clip": 0.5, **kw}
     loss = IBRLLoss(
-        actor, [critic(*h) for h in heads], reference(), rule=rule, action_spec=SPEC, **kw
+        actor,
+        [critic(*h) for h in heads],
+        reference(),
+        rule=rule,
+        action_spec=SPEC,
+        **with_options(kw),
     )
     loss.make_value_estimator(gamma=GAMMA)
     return loss

@@ -36,6 +36,7 @@ def test_losses_all():
         "BuildContext",
         "DRLRLoss",
         "IBRLLoss",
+        "LossOptions",
         "OptimizerGroup",
         "make_algorithm",
         "register_algorithm",

@@ -162,8 +162,7 @@ def test_bc_filter_none_keeps_every_row_with_a_target():
     from test_qfilter import MU, W, make, mixed_batch
 
     td = mixed_batch()
-    loss = make(bc_weight=W)
-    loss.configure_actor_terms(bc_filter="none")
+    loss = make(bc_weight=W, bc_filter="none")
     out = loss(td)
     s, a = td["observation"], td["action"]
     pi = torch.tanh(0.5 * s[:, :1])
@@ -176,8 +175,7 @@ def test_q_normalize_scales_the_actor_loss_by_alpha_over_mean_abs_q():
     from test_qfilter import make, mixed_batch
 
     td = mixed_batch()
-    plain, scaled = make(), make()
-    scaled.configure_actor_terms(q_normalize=2.5)
+    plain, scaled = make(), make(q_normalize=2.5)
     plain.load_state_dict(scaled.state_dict())
     torch.manual_seed(3)
     base, _ = plain.actor_loss(td.clone())
@@ -196,9 +194,9 @@ def test_actor_term_options_refuse_bad_values():
     from test_qfilter import make
 
     with pytest.raises(DrlrError, match="unknown bc_filter"):
-        make().configure_actor_terms(bc_filter="maybe")
+        make(bc_filter="maybe")
     with pytest.raises(DrlrError, match="q_normalize must be >= 0"):
-        make().configure_actor_terms(q_normalize=-1.0)
+        make(q_normalize=-1.0)
 
 
 def test_drlr_plus_is_drlr_with_the_study6_options():
@@ -224,8 +222,7 @@ def test_bc_target_demos_clones_the_demonstrator_on_demo_rows_only():
     from test_qfilter import W, make, mixed_batch
 
     td = mixed_batch()
-    loss = make(bc_weight=W)
-    loss.configure_actor_terms(bc_filter="none", bc_target="demos")
+    loss = make(bc_weight=W, bc_filter="none", bc_target="demos")
     out = loss(td)
     s, a, demo = td["observation"], td["action"], td["is_demo"].reshape(-1)
     pi = torch.tanh(0.5 * s[:, :1])
@@ -233,4 +230,4 @@ def test_bc_target_demos_clones_the_demonstrator_on_demo_rows_only():
     torch.testing.assert_close(out["loss_bc"], W * torch.where(demo, err, 0.0).mean())
     assert float(out["bc_filtered"]) == pytest.approx(float(demo.float().mean()))
     with pytest.raises(DrlrError, match="unknown bc_target"):
-        loss.configure_actor_terms(bc_target="mu")
+        make(bc_target="mu")

@@ -10,7 +10,7 @@ import random
 import numpy as np
 import pytest
 import torch
-from fixed_nets import HEADS, batch, const_policy, critic, q_by_hand
+from fixed_nets import HEADS, batch, const_policy, critic, q_by_hand, with_options
 from small_algos import OBS, random_transitions, small_algo_cfg
 from small_algos import SPEC as SPEC_2D
 from tensordict import TensorDict
@@ -20,7 +20,7 @@ from torchrl.objectives.sac import compute_rsample_log_prob
 
 from drlr import DrlrError
 from drlr.data import DemoStorage, MixedSampler, as_transitions, make_online_replay
-from drlr.losses import BuildContext, DRLRLoss, IBRLLoss, make_algorithm
+from drlr.losses import BuildContext, DRLRLoss, IBRLLoss, LossOptions, make_algorithm
 from drlr.modules.nets import NetConfig, make_deterministic_actor, make_sac_actor
 from drlr.run.evaluation import evaluation_gaps
 from drlr.run.updates import AlgorithmStepper
@@ -42,7 +42,9 @@ def linear_actor():
 def make(rule="drlr", heads=HEADS, reference=None, **kw):
     kw = {"alpha_init": ALPHA, "fixed_alpha": True, **kw}
     reference = const_policy(MU) if reference is None else reference
-    loss = DRLRLoss(linear_actor(), [critic(*h) for h in heads], reference, rule=rule, **kw)
+    loss = DRLRLoss(
+        linear_actor(), [critic(*h) for h in heads], reference, rule=rule, **with_options(kw)
+    )
     loss.make_value_estimator(gamma=GAMMA)
     return loss
 
@@ -112,7 +114,11 @@ def test_qfilter_on_the_td3_loss():
     actor = make_deterministic_actor(2, SPEC, NetConfig(hidden=(4,)))
     loss = IBRLLoss(actor, [critic(*h) for h in heads], const_policy(MU), action_spec=SPEC)
     loss_bc = IBRLLoss(
-        actor, [critic(*h) for h in heads], const_policy(MU), action_spec=SPEC, bc_weight=W
+        actor,
+        [critic(*h) for h in heads],
+        const_policy(MU),
+        action_spec=SPEC,
+        options=LossOptions(bc_weight=W),
     )
     for lo in (loss, loss_bc):
         lo.make_value_estimator(gamma=GAMMA)
@@ -268,7 +274,7 @@ def test_drlr_qfilter_config_steps_with_bc_and_demo_rows(tmp_path):
     cfg["actor_update_interval"] = 2
     algo, logs, _ = _run_steps(cfg, tmp_path, steps=2)
     assert "loss_bc" in algo.optimizers["actor"].loss_keys
-    assert algo.loss.demos_in_critic and algo.loss.bc_weight == cfg["bc_weight"]
+    assert algo.loss.options.demos_in_critic and algo.loss.options.bc_weight == cfg["bc_weight"]
     assert {"loss_bc", "bc_filtered"} <= set(logs[0].keys())
     # step 2: the actor does not update; its terms (loss_bc included) are the last ones reported
     assert torch.equal(logs[1]["loss_bc"], logs[0]["loss_bc"])
@@ -289,3 +295,20 @@ def test_eval_gap_is_hybrid_minus_rl():
     assert evaluation_gaps({"rl": {"return": 1.0}, "hybrid": {"return": 0.0}}) == {
         "eval/gap/return": -1.0
     }
+
+
+def test_a_loss_option_given_as_a_keyword_names_the_options_object():
+    with pytest.raises(
+        DrlrError, match=r"bc_weight are loss options: pass options=LossOptions\(bc_weight=1.0\)"
+    ):
+        DRLRLoss(linear_actor(), [critic(*HEADS[0])], const_policy(MU), bc_weight=1.0)
+
+
+def test_loss_options_read_from_an_algo_config_take_the_defaults_for_null_keys():
+    opts = LossOptions.from_config({"bc_weight": 2, "bc_filter": None, "demos_in_loss": None})
+    assert opts == LossOptions(bc_weight=2.0)
+    assert isinstance(opts.bc_weight, float) and opts.demos_in_loss is None
+    assert (
+        DRLRLoss(linear_actor(), [critic(*HEADS[0])], const_policy(MU)).options.demos_in_loss
+        is False
+    )

@@ -25,7 +25,12 @@ from pydantic import BaseModel, BeforeValidator, ConfigDict, ValidationError
 from pydantic_core import PydanticCustomError
 
 from drlr import DrlrError
-from drlr.selection.registry import rule_names
+from drlr.config.loss_options import ACTOR_Q_REDUCTIONS, BC_ANNEALS, BC_FILTERS, BC_TARGETS
+from drlr.modules.standardize import OBS_NORMS
+from drlr.selection.registry import NONE, get_rule, rule_names
+from drlr.selection.rules import METRICS
+
+LOGGER_BACKENDS = ("csv", "tensorboard", "wandb")  # logger.backends (drlr.run.loggers)
 
 # ------------------------------------------------------------------------------ value checks
 
@@ -245,7 +250,7 @@ class AlgoConfig(_Group):
     num_qvalue_nets: Size = None
     num_min: Size = None
     loss_function: Choice("l2", "smooth_l1", "l1") = None
-    actor_q_reduction: Choice("min", "mean", "first") = None
+    actor_q_reduction: Choice(*ACTOR_Q_REDUCTIONS) = None
     init_random_frames: Count = None
     utd: Float(0, lo_open=True, what=" (gradient steps per env frame)") = None
     actor_update_interval: Size = None
@@ -265,20 +270,20 @@ class AlgoConfig(_Group):
     ) = None
     beta: Float(0) = None
     k: Size = None
-    metric: Choice("euclidean", "mahalanobis") = None
+    metric: Choice(*METRICS) = None
     ridge: Float(0) = None
     compare_batch_size: Size = None
     bc_weight: Float(0, what=" (0 = off)") = None
-    bc_anneal: Choice("none", "selection") = None
+    bc_anneal: Choice(*BC_ANNEALS) = None
     demos_in_critic: Bool() = None
-    obs_norm: Choice("none", "demo") = None
+    obs_norm: Choice(*OBS_NORMS) = None
     pretrain_steps: Count = None
     pretrain_target: Choice("reference", "demos", nullable=True) = None
     pretrain_noise: Float(0, nullable=True) = None
     critic_warmup_steps: Count = None
-    bc_filter: Choice("q", "none") = None
+    bc_filter: Choice(*BC_FILTERS) = None
     q_normalize: Float(0, what=" (0 = off)") = None
-    bc_target: Choice("reference", "demos") = None
+    bc_target: Choice(*BC_TARGETS) = None
     actor_net: NetConfig | None = None
     critic_net: NetConfig | None = None
 
@@ -299,7 +304,7 @@ class WandbConfig(_Group):
 
 
 class LoggerConfig(_Group):
-    backends: StrList(("csv", "tensorboard", "wandb")) = None
+    backends: StrList(LOGGER_BACKENDS) = None
     wandb: WandbConfig | None = None
 
 
@@ -369,23 +374,30 @@ def _rule_demos_in_critic(cfg: Mapping[str, Any]) -> str | None:
     return None
 
 
+def _selects(cfg: Mapping[str, Any], key: str = "rule") -> bool:
+    """Whether ``algo.<key>`` names a rule that chooses between pi and mu (its side is not
+    ``none``; a name the registry lacks is left to the field check)."""
+    rule = _get(cfg, f"algo.{key}") or NONE
+    return rule in rule_names() and get_rule(rule).side != NONE
+
+
 def _rule_selection_needs_reference(cfg: Mapping[str, Any]) -> str | None:
     for key in ("rule", "bootstrap_rule"):
-        rule = _get(cfg, f"algo.{key}") or "none"
-        if rule != "none" and _get(cfg, "algo.uses_reference") is False:
+        rule = _get(cfg, f"algo.{key}")
+        if _selects(cfg, key) and _get(cfg, "algo.uses_reference") is False:
             return f"algo.{key}={rule} selects between pi and a reference policy: set algo.uses_reference=true or algo.{key}=none"
     return None
 
 
 def _rule_pi_episodes(cfg: Mapping[str, Any]) -> str | None:
     fraction = _get(cfg, "algo.pi_episodes") or 0
-    if fraction > 0 and (_get(cfg, "algo.rule") or "none") == "none":
+    if fraction > 0 and not _selects(cfg):
         return f"algo.pi_episodes={fraction} makes pi act alone in some episodes, and with algo.rule=none it acts alone in all: set algo.pi_episodes=0 or a selection rule"
     return None
 
 
 def _rule_bc_anneal(cfg: Mapping[str, Any]) -> str | None:
-    if _get(cfg, "algo.bc_anneal") == "selection" and _get(cfg, "algo.rule", "none") == "none":
+    if _get(cfg, "algo.bc_anneal") == "selection" and not _selects(cfg):
         return "algo.bc_anneal=selection scales by the reference-selection fraction: it needs algo.rule other than none"
     return None
 

@@ -58,7 +58,10 @@ def reference_actions(
 
 def stores_reference_actions(loss) -> bool:
     """Whether ``loss`` bootstraps with mu(s') (a selection rule and a reference policy)."""
-    return getattr(loss, "rule", "none") != "none" and getattr(loss, "reference", None) is not None
+    selection = getattr(loss, "selection", None)
+    return (
+        selection is not None and selection.selects and getattr(loss, "reference", None) is not None
+    )
 
 
 def demo_reference_actions(reference: TensorDictModuleBase, demos: TensorDictBase) -> dict:

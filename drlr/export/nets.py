@@ -182,7 +182,7 @@ def hybrid_net(selector: ActionSelector, rl_policy: TensorDictModuleBase) -> Hyb
     critic = target_critic(selector.critic, selector.critic_params)
     reference = frozen(selector.reference.module)
     demo_value = None
-    if get_rule(selector.rule).side == DEMO_MEAN:
+    if selector.side == DEMO_MEAN:
         demo_value = demo_side_value(selector, critic, reference)
         selector.demo_value.copy_(demo_value)
     return HybridPolicyNet(deterministic_net(rl_policy), reference, critic, demo_value)

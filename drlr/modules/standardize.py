@@ -11,6 +11,9 @@ from __future__ import annotations
 import torch
 from torch import nn
 
+# algo.obs_norm: pi's input raw, or standardised with the demo states as mu's is
+OBS_NORMS = ("none", "demo")
+
 __all__ = ["Standardize"]
 
 

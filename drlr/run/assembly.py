@@ -18,6 +18,7 @@ from omegaconf import DictConfig
 
 from drlr import DrlrError
 from drlr.config.compose import plain
+from drlr.config.loss_options import LossOptions
 from drlr.data import (
     fingerprint,
     load_demos,
@@ -103,7 +104,8 @@ def demo_rewards_used(cfg: DictConfig) -> bool:
     reference reads actions only)."""
     algo = cfg.algo
     td3bc = algo.get("uses_reference", False) and cfg.ref.get("kind") == "td3bc"
-    rows_train = algo.get("demos_in_loss", False) or algo.get("demos_in_critic", False)
+    options = LossOptions.from_config(algo)
+    rows_train = bool(options.demos_in_loss) or options.demos_in_critic
     return bool(prefill_setting(cfg) or (algo.get("demo_batch_size", 0) and rows_train) or td3bc)
 
 

@@ -21,8 +21,7 @@ from urllib.parse import urlparse
 from torchrl.record.loggers import CSVLogger, Logger, TensorboardLogger, WandbLogger
 
 from drlr import DrlrError
-
-BACKENDS = ("csv", "tensorboard", "wandb")
+from drlr.config.schema import LOGGER_BACKENDS
 
 
 def _wandb_host() -> str:
@@ -149,7 +148,7 @@ def make_logger(
             )
         else:
             raise DrlrError(
-                f"unknown logger backend {backend!r}: choose from {', '.join(BACKENDS)}"
+                f"unknown logger backend {backend!r}: choose from {', '.join(LOGGER_BACKENDS)}"
             )
     return MultiLogger(loggers, exp_name=exp_name, log_dir=str(run_dir))
 

@@ -23,6 +23,7 @@ from omegaconf import DictConfig, OmegaConf
 from drlr import DrlrError
 from drlr.collectors import make_collector
 from drlr.config.compose import plain
+from drlr.config.loss_options import LossOptions
 from drlr.config.run_config import record_resumed_config, require_resume_code_allowed
 from drlr.data import (
     DemoStorage,
@@ -247,7 +248,7 @@ class TrainingRun:
             self.algorithm,
             self.sampler,
             cfg.algo.get("grad_clip"),
-            bool(cfg.algo.get("demos_in_loss", False)),
+            bool(LossOptions.from_config(cfg.algo).demos_in_loss),
             round_mean=round_mean,
         )
         fpb = int(cfg.collector.frames_per_batch)

@@ -15,7 +15,7 @@ from drlr import DrlrError
 from drlr.modules.tanh_gaussian import TanhGaussianHead
 from drlr.selection.nearest import NearestDemos
 from drlr.selection.pi_episodes import PI_EPISODE_KEY
-from drlr.selection.registry import DEMO_MEAN, DEMO_SIDES, NEAREST_DEMOS, NONE, STATE, get_rule
+from drlr.selection.registry import DEMO_MEAN, DEMO_SIDES, NEAREST_DEMOS, NONE, STATE
 from drlr.selection.rules import (
     ensemble_q,
     min_over_heads,
@@ -135,7 +135,7 @@ class ActionSelector(TensorDictModuleBase):
         super().__init__()
         selection = Selection.of(selection, rule, default_rule="drlr")
         rule = selection.rule
-        side = get_rule(rule).side
+        side = selection.side
         if mode not in EVAL_MODES:
             raise DrlrError(f"unknown selector mode {mode!r}: choose one of {list(EVAL_MODES)}")
         if side in DEMO_SIDES and demo_states is None:

@@ -21,6 +21,8 @@ from typing import Any
 
 import torch
 
+from drlr.selection.registry import DEMO_SIDES, NONE, get_rule
+
 CONFIG_KEYS = ("rule", "compare_batch_size", "k", "beta", "num_min")
 
 
@@ -61,6 +63,22 @@ class Selection:
         ``default_rule``), its rule replaced by ``rule`` when that is given."""
         base = selection if selection is not None else cls(rule=default_rule)
         return base if rule is None else base.replace(rule=rule)
+
+    @property
+    def side(self) -> str:
+        """The rule's reference side (:data:`~drlr.selection.registry.SIDES`): the one place a
+        rule's name is turned into what it compares with; callers compare sides, not names."""
+        return get_rule(self.rule).side
+
+    @property
+    def selects(self) -> bool:
+        """The rule chooses between pi and mu (its side is not ``none``)."""
+        return self.side != NONE
+
+    @property
+    def needs_demo_states(self) -> bool:
+        """The rule's reference side is computed on demo states (``drlr``, ``drlr_nearest``)."""
+        return self.side in DEMO_SIDES
 
     def replace(self, **changes: Any) -> Selection:
         """A copy with some fields changed (``dataclasses.replace``)."""
