@@ -35,6 +35,7 @@ from torchrl.envs import (
 )
 
 from drlr import DrlrError
+from drlr.config.code_imports import import_modules
 from drlr.envs.gym_task import check_keys, gym_layout, make_gym_env
 
 PROJECT_ENVS: dict[str, str] = {
@@ -133,7 +134,12 @@ def make_env(
 
 
 class EnvFactory:
-    """Picklable ``make_env`` with bound arguments, for collector workers and evaluation."""
+    """Picklable ``make_env`` with bound arguments, for collector workers and evaluation.
+
+    ``imports``: modules imported first, in whichever process makes the env (a collector worker
+    included), for what they register: the run's ``algo.imports``
+    (:mod:`drlr.config.code_imports`), so that a user's selection rule acts in the workers.
+    """
 
     def __init__(
         self,
@@ -142,12 +148,15 @@ class EnvFactory:
         device: str = "cpu",
         seed: int = 0,
         extra_transforms: Sequence[Transform] = (),
+        imports: Sequence[str] = (),
     ):
         self.env_cfg = dict(env_cfg)
         self.num_envs, self.device, self.seed = num_envs, device, seed
         self.extra_transforms = tuple(extra_transforms)
+        self.imports = tuple(imports)
 
     def __call__(self) -> TransformedEnv:
+        import_modules(self.imports, "algo.imports")
         return make_env(
             self.env_cfg,
             num_envs=self.num_envs,

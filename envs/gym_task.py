@@ -21,7 +21,6 @@ observation a float32 ``observation`` vector and its action a ``Bounded`` box.
 from __future__ import annotations
 
 import contextlib
-import importlib
 import io
 import json
 from collections.abc import Mapping
@@ -31,6 +30,7 @@ import gymnasium as gym
 from torchrl.envs import EnvBase, GymWrapper, SerialEnv
 
 from drlr import DrlrError
+from drlr.config.code_imports import import_module, import_modules
 from drlr.envs.gym_obs import Layout, flatten_observation
 from drlr.envs.gym_success import SuccessReader, success_key
 
@@ -57,16 +57,6 @@ def check_keys(env_cfg: Mapping[str, Any]) -> None:
         )
 
 
-def _import(module: str, what: str) -> None:
-    try:
-        importlib.import_module(module)
-    except ImportError as exc:
-        raise DrlrError(
-            f"{what}: cannot import {module!r} ({type(exc).__name__}: {exc}); install it or put "
-            "it on PYTHONPATH"
-        ) from exc
-
-
 def _register_gymnasium_robotics() -> None:
     """Import gymnasium-robotics (a dependency), without its import-time notice on stderr."""
     try:
@@ -79,13 +69,10 @@ def _register_gymnasium_robotics() -> None:
 
 def resolve_id(env_id: str, imports: list[str] | tuple[str, ...] = ()) -> str:
     """The registered id of ``env_id`` after its imports (``module:id`` imports ``module``)."""
-    if isinstance(imports, str):
-        raise DrlrError(f"env.imports must be a list of modules, got {imports!r}: use [{imports}]")
-    for module in imports:
-        _import(module, "env.imports")
+    import_modules(imports, "env.imports")
     module, sep, name = str(env_id).rpartition(":")
     if sep:
-        _import(module, f"env.id={env_id}")
+        import_module(module, f"env.id={env_id}")
     if name not in gym.registry:
         _register_gymnasium_robotics()
     if name not in gym.registry:

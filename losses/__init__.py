@@ -9,6 +9,7 @@ DRLR's bootstrap selection), :class:`IBRLLoss` (TD3 with IBRL's bootstrap propos
 
 from drlr.config.loss_options import LossOptions
 from drlr.losses import algorithms as _algorithms  # noqa: F401  (registers the builders)
+from drlr.losses.contract import SelectionLoss, check_loss
 from drlr.losses.drlr import DRLRLoss
 from drlr.losses.factory import (
     ALGORITHMS,
@@ -28,6 +29,8 @@ __all__ = [
     "IBRLLoss",
     "LossOptions",
     "OptimizerGroup",
+    "SelectionLoss",
+    "check_loss",
     "make_algorithm",
     "register_algorithm",
 ]

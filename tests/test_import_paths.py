@@ -38,6 +38,8 @@ def test_losses_all():
         "IBRLLoss",
         "LossOptions",
         "OptimizerGroup",
+        "SelectionLoss",
+        "check_loss",
         "make_algorithm",
         "register_algorithm",
     ]

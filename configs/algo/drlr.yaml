@@ -1,6 +1,7 @@
 # DRLR (the paper's Ours_SAC): SAC whose critic target and acting use the DRLR selection rule
 # between the RL policy pi and the frozen reference policy mu (eq. action_seclect, target_est_sac).
 name: drlr
+imports: []               # modules imported first, in the trainer and every collector worker, for what they register (a rule: register_rule; docs/architecture.md)
 gamma: 0.99                # discount factor (paper Appendix table)
 tau: 0.005                 # target-critic soft-update rate per gradient step (authors' code)
 actor_lr: 3.0e-4           # policy learning rate (paper Appendix table)

@@ -11,6 +11,7 @@
 # runs labelled drlr_plus in results/study6, confirm-50k and heldout), pi held the drawer in 5 of 5
 # and fell below the reference on the bucket.
 name: drlr_plus
+imports: []               # modules imported first, in the trainer and every collector worker, for what they register (a rule: register_rule; docs/architecture.md)
 gamma: 0.99                # discount factor (paper Appendix table)
 tau: 0.005                 # target-critic soft-update rate per gradient step (authors' code)
 actor_lr: 3.0e-4           # policy learning rate (paper Appendix table)

@@ -5,6 +5,7 @@
 # Measured in results/study4 (3 seeds, 10,000 frames): no better than algo=drlr for the deployed
 # policy on either task; a bundle of options to try, not a recommended method.
 name: drlr_qfilter
+imports: []               # modules imported first, in the trainer and every collector worker, for what they register (a rule: register_rule; docs/architecture.md)
 gamma: 0.99                # discount factor (paper Appendix table)
 tau: 0.005                 # target-critic soft-update rate per gradient step (authors' code)
 actor_lr: 3.0e-4           # policy learning rate (paper Appendix table)

@@ -1,6 +1,7 @@
 # Ours_TD3 (paper Table eval_reward): IBRL's TD3 settings (RED-Q ensemble, dropout, UTD 5) with
 # the DRLR selection rule (eq. action_seclect) in the bootstrap and while acting.
 name: drlr_td3
+imports: []               # modules imported first, in the trainer and every collector worker, for what they register (a rule: register_rule; docs/architecture.md)
 gamma: 0.99                # discount factor (paper Appendix table)
 tau: 0.005                 # target soft-update rate per gradient step (IBRL's own code: 0.01)
 actor_lr: 3.0e-4           # policy learning rate (paper Appendix table; IBRL's code: 1e-4)

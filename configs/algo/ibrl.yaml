@@ -1,6 +1,7 @@
 # IBRL (the paper's IBRL_TD3): TD3 with a RED-Q critic ensemble; the acting and bootstrap proposals
 # pick the reference action mu(s) or the RL action by IBRL's per-sample argmax of the target Q.
 name: ibrl
+imports: []               # modules imported first, in the trainer and every collector worker, for what they register (a rule: register_rule; docs/architecture.md)
 gamma: 0.99                # discount factor (paper Appendix table)
 tau: 0.005                 # target soft-update rate per gradient step (IBRL's own code: 0.01)
 actor_lr: 3.0e-4           # policy learning rate (paper Appendix table; IBRL's code: 1e-4)

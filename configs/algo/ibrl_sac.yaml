@@ -1,6 +1,7 @@
 # IBRL_SAC (paper Table eval_reward): SAC whose critic target and acting use IBRL's per-sample
 # argmax of Q'(s, mu(s)) against Q'(s, pi(s)) (IBRL eq. target, soft_a with rule ibrl_soft).
 name: ibrl_sac
+imports: []               # modules imported first, in the trainer and every collector worker, for what they register (a rule: register_rule; docs/architecture.md)
 gamma: 0.99                # discount factor (paper Appendix table)
 tau: 0.005                 # target-critic soft-update rate per gradient step (authors' code)
 actor_lr: 3.0e-4           # policy learning rate (paper Appendix table)

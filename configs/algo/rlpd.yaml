@@ -1,6 +1,7 @@
 # RLPD (Ball et al. 2023): SAC trained on symmetric 50/50 batches of demo and online data, an
 # ensemble of LayerNorm critics with the target min over a random pair, actor on the ensemble mean.
 name: rlpd
+imports: []               # modules imported first, in the trainer and every collector worker, for what they register (a rule: register_rule; docs/architecture.md)
 gamma: 0.99                # discount factor
 tau: 0.005                 # target soft-update rate per gradient step
 actor_lr: 3.0e-4           # policy learning rate

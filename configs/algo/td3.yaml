@@ -1,5 +1,6 @@
 # TD3 (TorchRL's TD3Loss), no demonstrations in the loss.
 name: td3
+imports: []               # modules imported first, in the trainer and every collector worker, for what they register (a rule: register_rule; docs/architecture.md)
 gamma: 0.99                # discount factor
 tau: 0.005                 # target soft-update rate, applied after every gradient step
 actor_lr: 3.0e-4           # policy learning rate

@@ -20,6 +20,7 @@ from omegaconf import DictConfig, OmegaConf, read_write
 from omegaconf.errors import OmegaConfBaseException
 
 from drlr import DrlrError
+from drlr.config.code_imports import import_run_modules
 from drlr.config.schema import validate_config
 
 
@@ -66,6 +67,7 @@ def compose(overrides: Sequence[str] = (), config_name: str = "train") -> DictCo
     finally:
         GlobalHydra.instance().clear()
     OmegaConf.set_struct(cfg, True)
+    import_run_modules(cfg)  # a user's rules, before the schema reads the registry
     validate_config(cfg)
     return cfg
 
@@ -91,6 +93,7 @@ def _resume_config(run_dir: str, overrides: list[str]) -> DictConfig:
             raise DrlrError(f"bad config override {override!r}: {_first_line(exc)}") from exc
     with read_write(cfg):
         cfg.resume = run_dir
+    import_run_modules(cfg)
     validate_config(cfg)
     return cfg
 

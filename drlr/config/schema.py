@@ -239,6 +239,7 @@ class CheckpointConfig(_Group):
 
 class AlgoConfig(_Group):
     name: Str() = None
+    imports: StrList() = None
     gamma: Discount = None
     tau: Float(0, 1, lo_open=True) = None
     actor_lr: PositiveRate = None

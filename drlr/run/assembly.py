@@ -17,6 +17,7 @@ import torch
 from omegaconf import DictConfig
 
 from drlr import DrlrError
+from drlr.config.code_imports import import_run_modules
 from drlr.config.compose import plain
 from drlr.config.loss_options import LossOptions
 from drlr.data import (
@@ -25,7 +26,7 @@ from drlr.data import (
 )
 from drlr.data.demo_task import check_demo_rewards
 from drlr.envs import observation_layout
-from drlr.losses import Algorithm, BuildContext, make_algorithm
+from drlr.losses import Algorithm, BuildContext, check_loss, make_algorithm
 from drlr.run.placement import CPU, place_algorithm, place_modules
 
 DEFAULT_REPLAY_CAPACITY = 1_000_000
@@ -209,7 +210,9 @@ def build_algorithm(cfg: DictConfig, obs_dim: int, action_spec, demos, reference
         demo_states=None if demos is None else demos["observation"],
         reference=reference,
     )
-    return make_algorithm(plain(cfg.algo), obs_dim, action_spec, ctx)
+    algorithm = make_algorithm(plain(cfg.algo), obs_dim, action_spec, ctx)
+    check_loss(algorithm.loss, plain(cfg.algo))  # the loss contract, once (losses/contract.py)
+    return algorithm
 
 
 @dataclass
@@ -231,7 +234,9 @@ def build_agent(
 ) -> Agent:
     """The reference policy of the run (:func:`run_reference`: loaded, else trained and saved in
     ``run_dir`` when ``train_missing``), then the algorithm built around it and the demos, both
-    moved to ``device`` (:mod:`drlr.run.placement`)."""
+    moved to ``device`` (:mod:`drlr.run.placement`). The config's ``algo.imports`` are imported
+    first (a saved run's only after its code check, :mod:`drlr.config.code_imports`)."""
+    import_run_modules(cfg)
     reference = run_reference(cfg, run_dir, demos, obs_dim, action_spec, train_missing)
     algorithm = build_algorithm(cfg, obs_dim, action_spec, demos, reference)
     place_modules(device, reference)

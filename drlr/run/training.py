@@ -22,6 +22,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from drlr import DrlrError
 from drlr.collectors import make_collector
+from drlr.config.code_imports import algo_imports
 from drlr.config.compose import plain
 from drlr.config.loss_options import LossOptions
 from drlr.config.run_config import record_resumed_config, require_resume_code_allowed
@@ -222,6 +223,7 @@ class TrainingRun:
             seed=int(cfg.seed),
             device=str(self.env_device),
             extra_transforms=training_transforms(cfg.algo),
+            imports=algo_imports(cfg),
         )
         self.collector = make_collector(
             plain(cfg.collector),
