@@ -10,7 +10,9 @@ dataset, :func:`drlr.data.lerobot_io.write_lerobot`).
 from __future__ import annotations
 
 import inspect
-from collections.abc import Mapping
+import shutil
+from collections.abc import Iterator, Mapping
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -24,6 +26,7 @@ from drlr import DrlrError
 from drlr.data import EPISODE_KEYS, write_minari
 from drlr.envs import PROJECT_EXPERTS, EnvFactory, make_env, observation_layout, resolve
 from drlr.envs.callable_expert import CallableExpert
+from drlr.files.write_errors import SPACE_HINT, write_failure_reason
 
 
 def _build_expert(
@@ -163,13 +166,33 @@ def record_demos(
     if layout is not None:
         metadata["obs_keys"] = [name for name, _ in layout]
     dataset_id = f"drlr/{env_cfg['name']}/{quality}-v0"
-    if fmt == "lerobot":
-        from drlr.data.lerobot_io import write_lerobot
+    with _nothing_left_on_failure(out):
+        if fmt == "lerobot":
+            from drlr.data.lerobot_io import write_lerobot
 
-        path = write_lerobot(
-            out, episodes, dataset_id, metadata={"dataset_id": dataset_id, **metadata}
-        )
-        return path, [ep.select(*EPISODE_KEYS) for ep in episodes]
-    episodes = [ep.select(*EPISODE_KEYS) for ep in episodes]
-    path = write_minari(out, episodes, dataset_id, low, high, metadata)
+            path = write_lerobot(
+                out, episodes, dataset_id, metadata={"dataset_id": dataset_id, **metadata}
+            )
+            return path, [ep.select(*EPISODE_KEYS) for ep in episodes]
+        episodes = [ep.select(*EPISODE_KEYS) for ep in episodes]
+        path = write_minari(out, episodes, dataset_id, low, high, metadata)
     return path, episodes
+
+
+@contextmanager
+def _nothing_left_on_failure(out: Path) -> Iterator[None]:
+    """A dataset whose write fails (a full disk, a quota, a file-size limit, no permission) is
+    removed, so that no half-written dataset looks like a recording; one line says why."""
+    existed = out.exists()
+    try:
+        yield
+    except OSError as exc:
+        if existed:
+            for child in out.iterdir():
+                shutil.rmtree(child) if child.is_dir() else child.unlink()
+        else:
+            shutil.rmtree(out, ignore_errors=True)
+        raise DrlrError(
+            f"the demos were not written ({write_failure_reason(exc)}); nothing was kept at "
+            f"{out}: {SPACE_HINT} and record them again"
+        ) from exc

@@ -32,6 +32,7 @@ import yaml
 
 from drlr import DrlrError, __version__
 from drlr.cli.args import EXIT_BAD_INPUT, parse_pairs
+from drlr.files.write_errors import SPACE_HINT, is_disk_full, write_failure_reason
 from drlr.run.quiet import quiet_libraries
 
 
@@ -373,6 +374,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         return handler(ns.args)
     except DrlrError as exc:
         print(f"drlr {ns.command}: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except OSError as exc:  # a write that failed for want of space, wherever it happened
+        if not is_disk_full(exc):
+            raise
+        print(
+            f"drlr {ns.command}: error: {write_failure_reason(exc)}; {SPACE_HINT} and run the "
+            "command again",
+            file=sys.stderr,
+        )
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         print(f"drlr {ns.command}: interrupted; resume with resume=<run dir>", file=sys.stderr)

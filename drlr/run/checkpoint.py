@@ -34,6 +34,7 @@ import torch
 from drlr import DrlrError
 from drlr.data import verify_replay
 from drlr.files.safe_io import is_safe_pt, load_pt
+from drlr.files.write_errors import SPACE_HINT, is_disk_full, write_failure_reason
 
 LATEST = "latest"
 MANIFEST = "manifest.json"
@@ -103,25 +104,53 @@ def save_checkpoint(
     ``write_extra(folder)`` writes further parts (the replay buffer) into the checkpoint folder.
     """
     root = Path(run_dir) / "checkpoints"
-    root.mkdir(parents=True, exist_ok=True)
     name = checkpoint_name(frames)
     tmp = root / (name + ".tmp")
-    shutil.rmtree(tmp, ignore_errors=True)
-    tmp.mkdir()
-    torch.save(state, tmp / "state.pt")
-    if write_extra is not None:
-        write_extra(tmp)
-    write_manifest(tmp)
-    final = root / name
-    shutil.rmtree(final, ignore_errors=True)
-    os.replace(tmp, final)
-    _write_text_atomic(root / LATEST, name)
+    try:
+        root.mkdir(parents=True, exist_ok=True)
+        shutil.rmtree(tmp, ignore_errors=True)
+        tmp.mkdir()
+        torch.save(state, tmp / "state.pt")
+        if write_extra is not None:
+            write_extra(tmp)
+        write_manifest(tmp)
+        final = root / name
+        shutil.rmtree(final, ignore_errors=True)
+        os.replace(tmp, final)
+        _write_text_atomic(root / LATEST, name)
+    except (OSError, RuntimeError) as exc:
+        if not isinstance(exc, OSError) and not is_disk_full(exc):
+            raise
+        shutil.rmtree(tmp, ignore_errors=True)
+        (root / (LATEST + ".tmp")).unlink(missing_ok=True)
+        raise DrlrError(_not_written(run_dir, name, exc, tmp / "state.pt")) from exc
     for old in sorted(p for p in root.glob("ckpt-*") if p.is_dir() and not p.name.endswith(".tmp"))[
         :-keep
     ]:
         if old.name != name:
             shutil.rmtree(old, ignore_errors=True)
     return final
+
+
+def _not_written(run_dir: str | os.PathLike, name: str, exc: BaseException, path: Path) -> str:
+    """The line for a checkpoint whose write failed: why, what is intact, what to do."""
+    return (
+        f"checkpoint {name} not written ({write_failure_reason(exc, path)}); {intact_hint(run_dir)}"
+    )
+
+
+def intact_hint(run_dir: str | os.PathLike) -> str:
+    """What a run that stopped on a failed write keeps, and how to go on: the last complete
+    checkpoint (named by ``latest``) and the resume command, or that none was complete yet."""
+    root = Path(run_dir) / "checkpoints"
+    latest = root / LATEST
+    last = latest.read_text().strip() if latest.is_file() else None
+    if last:
+        return (
+            f"the last complete checkpoint, {root / last}, is intact: {SPACE_HINT}, then "
+            f"continue with drlr train resume={run_dir}"
+        )
+    return f"no checkpoint was complete yet: {SPACE_HINT} and start the run again"
 
 
 def write_manifest(folder: Path) -> None:

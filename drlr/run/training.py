@@ -36,6 +36,7 @@ from drlr.data import (
 )
 from drlr.data.reference_actions import StoreReferenceActions, holds_reference_actions
 from drlr.envs import EnvFactory, make_env
+from drlr.files.write_errors import is_disk_full, write_failure_reason
 from drlr.modules.device import on_cpu
 from drlr.run.actor_pretrain import log_pretrained_at_start, pretrain_at_start
 from drlr.run.assembly import (
@@ -47,6 +48,7 @@ from drlr.run.assembly import (
     seed_everything,
 )
 from drlr.run.checkpoint import (
+    intact_hint,
     latest_checkpoint,
     load_state,
     rng_state,
@@ -69,6 +71,7 @@ from drlr.run.progress import make_progress
 from drlr.run.reference_eval import log_reference_at_start
 from drlr.run.round_mean import RoundMean, RoundMeanLogHook
 from drlr.run.run_dirs import prepare_run_dir, remove_if_created, write_refused
+from drlr.run.run_lock import release_run_dir
 from drlr.run.stop_signals import StopOnSignal
 from drlr.run.updates import AlgorithmStepper
 from drlr.run.worker_faults import is_worker_failure, watch_workers, worker_failure
@@ -88,13 +91,13 @@ class TrainingRun:
         self.cfg = cfg
         if resume:
             require_resume_code_allowed(resume, allow_code)
-        self.run_dir = prepare_run_dir(cfg, resume)
-        existed = self.run_dir.exists()
+        self.run_dir, created, self.run_lock = prepare_run_dir(cfg, resume)
         try:
             self._open(resume)
         except BaseException as exc:
             self._close_partial()
-            remove_if_created(self.run_dir, existed)
+            release_run_dir(self.run_lock, undo=True)
+            remove_if_created(self.run_dir, created)
             refused = write_refused(exc, self.run_dir, bool(resume))
             if refused is None:
                 raise
@@ -429,6 +432,14 @@ class TrainingRun:
             if not is_worker_failure(exc) or (watchdog is not None and not watchdog.claim()):
                 raise
             raise DrlrError(self._save_after_fault(worker_failure(exc))) from exc
+        except OSError as exc:
+            if not (is_disk_full(exc) or write_refused(exc, self.run_dir, True)):
+                raise
+            frames = self.trainer.collected_frames
+            raise DrlrError(
+                f"the run stopped at {frames} frames: {write_failure_reason(exc)}; "
+                + intact_hint(self.run_dir)
+            ) from exc
         finally:
             if watchdog is not None:
                 watchdog.stop()
@@ -436,6 +447,7 @@ class TrainingRun:
             self.collector.shutdown()
             self.logger.shutdown()
             self.eval_env.close()
+            release_run_dir(self.run_lock)
         return {
             "run_dir": str(self.run_dir),
             "frames": self.trainer.collected_frames,

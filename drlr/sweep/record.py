@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import datetime as dt
-import fcntl
 import os
 import re
 import subprocess
@@ -14,6 +13,7 @@ from typing import Any
 import yaml
 
 from drlr import DrlrError, __version__
+from drlr.files.file_lock import FileLock
 from drlr.files.yaml_files import read_yaml
 from drlr.sweep.grid import Grid
 
@@ -137,27 +137,11 @@ def cell_state(run_dir: Path) -> str:
     return "complete" if frames >= total else "resume"
 
 
-class CellLock:
+class CellLock(FileLock):
     """An exclusive, non-blocking ``flock`` on ``<sweep>/.locks/<cell>.lock`` (released with the
-    process, so a killed sweep never leaves a stale lock)."""
+    process, so a killed sweep never leaves a stale lock; :class:`drlr.files.file_lock.FileLock`)."""
 
     def __init__(self, sweep_dir: Path, name: str) -> None:
         folder = sweep_dir / ".locks"
         folder.mkdir(exist_ok=True)
-        self.path = folder / f"{name}.lock"
-        self.fd: int | None = None
-
-    def acquire(self) -> bool:
-        fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            os.close(fd)
-            return False
-        self.fd = fd
-        return True
-
-    def release(self) -> None:
-        if self.fd is not None:
-            os.close(self.fd)
-            self.fd = None
+        super().__init__(folder / f"{name}.lock")
