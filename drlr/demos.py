@@ -26,7 +26,7 @@ from drlr import DrlrError
 from drlr.data import EPISODE_KEYS, write_minari
 from drlr.envs import PROJECT_EXPERTS, EnvFactory, make_env, observation_layout, resolve
 from drlr.envs.callable_expert import CallableExpert
-from drlr.files.write_errors import SPACE_HINT, write_failure_reason
+from drlr.files.write_errors import SPACE_HINT, require_room, write_failure_reason
 
 
 def _build_expert(
@@ -166,6 +166,7 @@ def record_demos(
     if layout is not None:
         metadata["obs_keys"] = [name for name, _ in layout]
     dataset_id = f"drlr/{env_cfg['name']}/{quality}-v0"
+    require_room(out, _dataset_bytes(episodes), f"the dataset of {len(episodes)} episodes")
     with _nothing_left_on_failure(out):
         if fmt == "lerobot":
             from drlr.data.lerobot_io import write_lerobot
@@ -177,6 +178,13 @@ def record_demos(
         episodes = [ep.select(*EPISODE_KEYS) for ep in episodes]
         path = write_minari(out, episodes, dataset_id, low, high, metadata)
     return path, episodes
+
+
+def _dataset_bytes(episodes: list[TensorDictBase]) -> int:
+    """About what the dataset takes on disk: twice its tensors (float64 rewards, episode
+    metadata), plus the fixed cost of an HDF5 file."""
+    tensors = sum(t.numel() * t.element_size() for ep in episodes for t in ep.values(True, True))
+    return 2 * tensors + 64 * 1024
 
 
 @contextmanager

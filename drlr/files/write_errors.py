@@ -12,6 +12,9 @@ from __future__ import annotations
 
 import errno
 import os
+from pathlib import Path
+
+from drlr import DrlrError
 
 DISK_FULL_ERRNOS = frozenset({errno.ENOSPC, errno.EDQUOT, errno.EFBIG})
 _TORCH_WRITE_FAILURES = ("unexpected pos", "file write failed", "No space left")
@@ -37,3 +40,23 @@ def write_failure_reason(exc: BaseException, path: str | os.PathLike | None = No
 
 
 SPACE_HINT = "free space on that disk (or raise its quota or file-size limit)"
+
+
+def require_room(folder: str | os.PathLike, nbytes: int, what: str) -> None:
+    """Refuse, before writing, ``nbytes`` into ``folder`` when its disk has less free space or a
+    file-size limit (``ulimit -f``) is lower: for writers that cannot fail cleanly mid-write
+    (HDF5 ends the process when a write fails after its file is open)."""
+    import resource
+    import shutil
+
+    from drlr.files.paths import existing_ancestor
+
+    free = shutil.disk_usage(existing_ancestor(Path(folder))).free
+    limit = resource.getrlimit(resource.RLIMIT_FSIZE)[0]
+    room = min(free, limit) if limit != resource.RLIM_INFINITY else free
+    if nbytes > room:
+        short = "its disk has" if room == free else "the file-size limit (ulimit -f) allows"
+        raise DrlrError(
+            f"{what} needs about {nbytes:,} bytes in {folder} and {short} {room:,}: "
+            f"{SPACE_HINT}; nothing was written"
+        )
