@@ -24,16 +24,35 @@ FAST = [
 ]
 
 
-def run_cli(*args: str, cwd: Path, timeout: float = 300) -> subprocess.CompletedProcess:
-    """Run ``drlr <args>`` in a fresh interpreter (as a user would)."""
-    env = {**os.environ, "WANDB_MODE": "offline", "PYTHONWARNINGS": "ignore"}
+# `drlr train` of plain SAC on Pendulum with small nets, checkpoints every 200 frames, one seed
+PENDULUM_SAC = [
+    "env=pendulum",
+    "algo=sac",
+    *FAST,
+    "logger=csv",
+    "eval.interval=0",
+    "checkpoint.interval=200",
+    "threads=1",
+    "seed=3",
+]
+
+
+def cli_env() -> dict[str, str]:
+    """The environment of a ``drlr`` subprocess: W&B offline, no warnings."""
+    return {**os.environ, "WANDB_MODE": "offline", "PYTHONWARNINGS": "ignore"}
+
+
+def run_cli(*args: str, cwd: Path, timeout: float = 300, **popen) -> subprocess.CompletedProcess:
+    """Run ``drlr <args>`` in a fresh interpreter (as a user would); ``popen``: more arguments of
+    ``subprocess.run`` (``preexec_fn``)."""
     return subprocess.run(
         [sys.executable, "-m", "drlr.cli", *args],
         cwd=cwd,
-        env=env,
+        env=cli_env(),
         capture_output=True,
         text=True,
         timeout=timeout,
+        **popen,
     )
 
 

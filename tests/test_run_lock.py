@@ -13,32 +13,19 @@ from pathlib import Path
 
 import pytest
 import torch
+from conftest import PENDULUM_SAC, cli_env
 
 from drlr.files.file_lock import FileLock
 from drlr.run.checkpoint import latest_checkpoint, load_state
 
-TRAIN = [
-    "train",
-    "env=pendulum",
-    "algo=sac",
-    "algo.batch_size=32",
-    "algo.actor_net.hidden=[32,32]",
-    "algo.critic_net.hidden=[32,32]",
-    "progress=false",
-    "logger=csv",
-    "eval.interval=0",
-    "checkpoint.interval=200",
-    "threads=1",
-    "seed=3",
-]
+TRAIN = ["train", *PENDULUM_SAC]
 
 
 def start(*args: str, cwd: Path) -> subprocess.Popen:
-    env = {**os.environ, "WANDB_MODE": "offline", "PYTHONWARNINGS": "ignore"}
     return subprocess.Popen(
         [sys.executable, "-m", "drlr.cli", *args],
         cwd=cwd,
-        env=env,
+        env=cli_env(),
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,

@@ -14,10 +14,10 @@ import os
 import resource
 import signal
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
+from conftest import PENDULUM_SAC, run_cli
 from torchrl.record.loggers.csv import CSVExperiment
 
 from drlr import DrlrError
@@ -25,19 +25,7 @@ from drlr.config import compose
 from drlr.run.checkpoint import latest_checkpoint
 from drlr.run.training import TrainingRun
 
-TRAIN = [
-    "env=pendulum",
-    "algo=sac",
-    "algo.batch_size=32",
-    "algo.actor_net.hidden=[32,32]",
-    "algo.critic_net.hidden=[32,32]",
-    "progress=false",
-    "logger=csv",
-    "eval.interval=0",
-    "checkpoint.interval=200",
-    "threads=1",
-    "seed=3",
-]
+TRAIN = PENDULUM_SAC
 LIMIT = 20_000  # bytes a file may grow to: more than any metrics CSV here, less than state.pt
 
 
@@ -49,16 +37,7 @@ def drlr(*args: str, cwd: Path, limit: int | None = None) -> subprocess.Complete
         signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
         resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
 
-    env = {**os.environ, "WANDB_MODE": "offline", "PYTHONWARNINGS": "ignore"}
-    return subprocess.run(
-        [sys.executable, "-m", "drlr.cli", *args],
-        cwd=cwd,
-        env=env,
-        capture_output=True,
-        text=True,
-        timeout=300,
-        preexec_fn=limited if limit else None,
-    )
+    return run_cli(*args, cwd=cwd, preexec_fn=limited if limit else None)
 
 
 def one_line(proc: subprocess.CompletedProcess) -> str:

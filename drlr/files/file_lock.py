@@ -44,6 +44,7 @@ class FileLock:
             return False
         self.fd, self.created = fd, created
         self._previous = b"" if created else _read_all(fd)
+        self._stat = os.fstat(fd)
         self._write_holder()
         return True
 
@@ -69,7 +70,7 @@ class FileLock:
 
     def release(self, undo: bool = False) -> None:
         """Give the lock up (closing the file releases it). ``undo``: leave the file as this
-        acquire found it (deleted when it made it, else the last holder's words written back),
+        acquire found it (deleted when it made it, else the last holder's words and times put back),
         for a command refused after taking the lock, which then changed nothing."""
         if self.fd is None:
             return
@@ -79,6 +80,7 @@ class FileLock:
             try:
                 os.ftruncate(self.fd, 0)
                 os.pwrite(self.fd, self._previous, 0)
+                os.utime(self.fd, ns=(self._stat.st_atime_ns, self._stat.st_mtime_ns))
             except OSError:
                 pass
         os.close(self.fd)
