@@ -28,14 +28,15 @@ class ActorTermsMixin:
     """The BC term and TD3+BC's normalisation of a selection loss (see the module docstring)."""
 
     def _normalized(self, loss: torch.Tensor, q: torch.Tensor) -> torch.Tensor:
-        r"""The per-row actor loss times TD3+BC's :math:`\lambda = \alpha / \mathrm{mean}_i|Q(s_i,
+        r"""The per-row actor RL term times TD3+BC's :math:`\lambda = \alpha / \mathrm{mean}_i|Q(s_i,
         \pi(s_i))|` (detached; Fujimoto & Gu 2021, eq. 3, alpha = ``q_normalize``, 2.5 there):
         with ``bc_weight`` 1 the BC term and the RL term keep comparable scales whatever the reward
-        scale. Unchanged when ``q_normalize`` is 0."""
-        alpha = self.options.q_normalize
-        if not alpha:
-            return loss
-        return loss * (alpha / q.detach().abs().mean().clamp_min(1e-6))
+        scale; then times ``actor_rl_weight`` (0: the BC-only control). Unchanged when
+        ``q_normalize`` is 0 and ``actor_rl_weight`` 1."""
+        alpha, weight = self.options.q_normalize, self.options.actor_rl_weight
+        if alpha:
+            loss = loss * (alpha / q.detach().abs().mean().clamp_min(1e-6))
+        return loss if weight == 1 else loss * weight
 
     def deterministic_action(self, tensordict: TensorDictBase) -> torch.Tensor:
         """pi's deterministic action at the rows (for SAC the tanh of the Gaussian mean scaled to

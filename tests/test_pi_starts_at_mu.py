@@ -231,3 +231,29 @@ def test_bc_target_demos_clones_the_demonstrator_on_demo_rows_only():
     assert float(out["bc_filtered"]) == pytest.approx(float(demo.float().mean()))
     with pytest.raises(DrlrError, match="unknown bc_target"):
         make(bc_target="mu")
+
+
+def test_actor_rl_weight_scales_the_rl_term_and_zero_leaves_bc_alone():
+    """The BC-only control arm: the same steps, the actor's RL term (alpha log pi - Q) off."""
+    from test_qfilter import W, make, mixed_batch
+
+    td = mixed_batch()
+    full, half, control = make(bc_weight=W), make(bc_weight=W, actor_rl_weight=0.5), None
+    control = make(bc_weight=W, actor_rl_weight=0.0)
+    for other in (half, control):
+        other.load_state_dict(full.state_dict())
+    outs = []
+    for loss in (full, half, control):
+        torch.manual_seed(3)
+        outs.append(loss(td.clone()))
+    torch.testing.assert_close(outs[1]["loss_actor"], 0.5 * outs[0]["loss_actor"])
+    assert float(outs[2]["loss_actor"]) == 0.0
+    torch.testing.assert_close(outs[2]["loss_bc"], outs[0]["loss_bc"])
+    outs[2]["loss_actor"].backward()  # no RL gradient reaches pi
+    assert all(
+        p.grad is None or not p.grad.any() for p in control.actor_network_params.values(True, True)
+    )
+    with pytest.raises(DrlrError, match="leaves the actor no loss"):
+        make(actor_rl_weight=0.0)
+    with pytest.raises(DrlrError, match="actor_rl_weight must be >= 0"):
+        make(bc_weight=W, actor_rl_weight=-1.0)

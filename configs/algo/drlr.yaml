@@ -45,6 +45,7 @@ critic_warmup_steps: 0     # the first N gradient steps train the critic alone; 
 bc_filter: q               # rows of the bc_weight term: q (Nair's Q-filter) | none (every row with a target: plain BC, as TD3+BC)
 q_normalize: 0.0           # TD3+BC's alpha: the actor's RL term scaled by alpha / mean|Q| (Fujimoto & Gu 2021: 2.5); 0 = off
 bc_target: reference       # a* of the bc_weight term off the demo rows: reference (mu's action) | demos (demo rows only, the demonstrator's action)
+actor_rl_weight: 1.0       # weight of the actor's RL term (SAC's alpha log pi - Q, TD3's -Q); 0 = BC only: the control arm that tells what RL adds (docs/beyond-the-paper.md)
 actor_net:                 # policy network (authors' code: 256-256 ReLU)
   hidden: [256, 256]
   activation: ReLU

@@ -10,7 +10,7 @@ off; ``docs/beyond-the-paper.md``).
 Example:
     >>> from drlr.config.loss_options import LossOptions
     >>> LossOptions.from_config({"bc_weight": 1.0, "bc_filter": "none", "rule": "drlr"})
-    LossOptions(demos_in_loss=None, demos_in_critic=False, actor_q_reduction='min', bc_weight=1.0, bc_anneal='none', bc_filter='none', bc_target='reference', q_normalize=0.0)
+    LossOptions(demos_in_loss=None, demos_in_critic=False, actor_q_reduction='min', bc_weight=1.0, bc_anneal='none', bc_filter='none', bc_target='reference', q_normalize=0.0, actor_rl_weight=1.0)
 """
 
 from __future__ import annotations
@@ -48,6 +48,8 @@ class LossOptions:
         bc_target: a* off the demo rows: ``reference`` (mu's action) or ``demos`` (the BC term on
             the demo rows only, the demonstrator's action).
         q_normalize: TD3+BC's alpha: the actor's RL term scaled by alpha / mean|Q|; 0 = off.
+        actor_rl_weight: the actor's RL term (SAC's alpha log pi - Q, TD3's -Q) times this; 0
+            leaves the BC term alone: the control arm, the same steps without RL's gradient.
     """
 
     demos_in_loss: bool | None = None
@@ -58,6 +60,7 @@ class LossOptions:
     bc_filter: str = "q"
     bc_target: str = "reference"
     q_normalize: float = 0.0
+    actor_rl_weight: float = 1.0
 
     @classmethod
     def from_config(cls, algo_cfg: Mapping[str, Any]) -> LossOptions:
@@ -70,7 +73,7 @@ class LossOptions:
         for name in ("demos_in_loss", "demos_in_critic"):
             if name in given:
                 given[name] = bool(given[name])
-        for name in ("bc_weight", "q_normalize"):
+        for name in ("bc_weight", "q_normalize", "actor_rl_weight"):
             if name in given:
                 given[name] = float(given[name])
         return cls(**given)
@@ -104,6 +107,15 @@ class LossOptions:
         _check_choice("bc_target", self.bc_target, BC_TARGETS)
         if self.q_normalize < 0:
             raise DrlrError(f"q_normalize must be >= 0 (0 = off), got {self.q_normalize}")
+        if self.actor_rl_weight < 0:
+            raise DrlrError(
+                f"actor_rl_weight must be >= 0 (0 = BC only), got {self.actor_rl_weight}"
+            )
+        if self.actor_rl_weight == 0 and self.bc_weight == 0:
+            raise DrlrError(
+                "actor_rl_weight=0 with bc_weight=0 leaves the actor no loss: set bc_weight > 0 "
+                "(the BC-only control) or actor_rl_weight > 0"
+            )
         if self.bc_anneal == "selection" and not has_rule:
             raise DrlrError(
                 "bc_anneal='selection' needs a selection rule (it scales by the reference-selection fraction)"

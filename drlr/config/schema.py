@@ -284,6 +284,7 @@ class AlgoConfig(_Group):
     critic_warmup_steps: Count = None
     bc_filter: Choice(*BC_FILTERS) = None
     q_normalize: Float(0, what=" (0 = off)") = None
+    actor_rl_weight: Float(0, what=" (0 = BC only)") = None
     bc_target: Choice(*BC_TARGETS) = None
     actor_net: NetConfig | None = None
     critic_net: NetConfig | None = None
