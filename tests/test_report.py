@@ -389,6 +389,23 @@ def test_a_cell_counts_once_across_an_export_and_the_sweep_that_ran_it_later(
     )
 
 
+def test_a_run_without_checkpoints_is_complete_when_its_metrics_reach_total_frames(tmp_path):
+    """checkpoint.interval=0 writes no checkpoint: the last frame logged tells whether it ended."""
+    for name, steps in (("ended", STEPS), ("stopped", STEPS[:-1])):
+        run = make_run(tmp_path, name, "drlr", 10, 1.0, [0.0] * 4, complete=False)
+        config = yaml.safe_load((run / "config.yaml").read_text())
+        (run / "config.yaml").write_text(yaml.safe_dump({**config, "checkpoint": {"interval": 0}}))
+        for path in (run / "metrics" / "scalars").rglob("*.csv"):
+            rows = path.read_text().splitlines()[: len(steps)]
+            path.write_text("\n".join(rows) + "\n")
+    (ended,), _ = load_runs([tmp_path / "ended"])
+    (stopped,), _ = load_runs([tmp_path / "stopped"])
+    assert ended.complete and not stopped.complete
+    # with checkpoints on, a run with no checkpoint is not complete whatever it logged
+    make_run(tmp_path, "unsaved", "drlr", 11, 1.0, [0.0] * 4, complete=False)
+    assert not any(r.complete for r in load_runs([tmp_path / "unsaved"])[0])
+
+
 def test_deployed_table_reads_the_last_three_evaluations_and_the_reference(tmp_path):
     from drlr.report.deployed import deployed_table, first_at_reference, holds, wall_seconds_at
 

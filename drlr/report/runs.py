@@ -119,15 +119,25 @@ def read_scalars(run_dir: Path) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     return out
 
 
+def logged_frames(scalars: dict[str, tuple[np.ndarray, np.ndarray]]) -> int | None:
+    """The last frame the run logged a scalar at (every series is logged by env frame: the final
+    evaluation and the last episodes at ``total_frames``); None where it logged none."""
+    ends = [int(steps[-1]) for steps, _ in scalars.values()]
+    return max(ends) if ends else None
+
+
 def read_run(run_dir: Path, cell_overrides: Sequence[str] | None = None) -> Run:
     fix = "restore it from a copy of the run, or leave the run out of the report"
     config = read_yaml(run_dir / "config.yaml", dict, "config keys", fix)
     labels_path = run_dir / LABELS_FILE
     labels = read_yaml(labels_path, dict, "labels", EXPORT_FIX) if labels_path.is_file() else {}
     total = int(config.get("total_frames") or 0)
+    scalars = read_scalars(run_dir)
     complete = labels.get("complete")
     if complete is None:
         frames = checkpoint_frames(run_dir)
+        if frames is None and not (config.get("checkpoint") or {}).get("interval", 1):
+            frames = logged_frames(scalars)  # checkpoint.interval=0 writes none: the metrics tell
         complete = frames is not None and frames >= total
     return Run(
         path=run_dir,
@@ -140,7 +150,7 @@ def read_run(run_dir: Path, cell_overrides: Sequence[str] | None = None) -> Run:
         seed=int(labels.get("seed", config.get("seed", 0))),
         total_frames=total,
         config=config,
-        scalars=read_scalars(run_dir),
+        scalars=scalars,
         complete=bool(complete),
     )
 
