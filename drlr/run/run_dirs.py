@@ -1,14 +1,14 @@
 """Where a training run writes, checked before it writes anything.
 
-:func:`check_run_dir` refuses, in one line with the fix, a ``run_dir`` that is a file (or lies
-under one), that cannot be written, that already holds a run (resume it instead), or that holds
-files without a checkpoint (a run stopped before its first checkpoint, or a folder of other
-files: reusing it would overwrite them), and takes the run-dir lock (:mod:`drlr.run.run_lock`:
-one writer per run). ``drlr train`` calls it before it builds anything and,
-when building the run fails with a :class:`~drlr.DrlrError`, removes the run dir it created
-(:func:`remove_if_created`), so a refused run leaves nothing behind. :class:`drlr.run.training.TrainingRun`
-does both (:func:`prepare_run_dir` first), for the command line and the Python API alike; a
-write refused where the checks could not tell (root on a read-only sysfs) becomes one line too
+:func:`prepare_run_dir` refuses, in one line with the fix, a ``run_dir`` that is a file (or lies
+under one) or cannot be written (:func:`check_run_dir_place`); takes the run-dir lock
+(:mod:`drlr.run.run_lock`: one writer per run); then refuses a new run in a folder that already
+holds a run (resume it instead) or files without a checkpoint (a run stopped before its first
+checkpoint, or a folder of other files: reusing it would overwrite them;
+:func:`check_run_dir_contents`). When building the run fails with a :class:`~drlr.DrlrError`,
+:func:`remove_if_created` removes the folders it created, so a refused run leaves nothing behind.
+:class:`drlr.run.training.TrainingRun` does both, for the command line and the Python API alike;
+a write refused where the checks could not tell (root on a read-only sysfs) becomes one line too
 (:func:`write_refused`).
 """
 
@@ -32,12 +32,6 @@ def default_run_dir(cfg: Any) -> Path:
     stamp = f"{dt.datetime.now():%Y%m%d-%H%M%S}"
     env, algo = safe_name(str(cfg.env.name)) or "env", safe_name(str(cfg.algo.name)) or "algo"
     return Path(f"runs/{env}-{algo}-s{cfg.seed}-{stamp}")
-
-
-def check_run_dir(path: str | os.PathLike, resume: bool = False) -> None:
-    """Refuse a run dir the run could not (or must not) write into; see the module docstring."""
-    check_run_dir_place(path, resume)
-    check_run_dir_contents(path, resume)
 
 
 def check_run_dir_place(path: str | os.PathLike, resume: bool = False) -> None:
