@@ -33,9 +33,14 @@ class ActorTermsMixin:
         with ``bc_weight`` 1 the BC term and the RL term keep comparable scales whatever the reward
         scale; then times ``actor_rl_weight`` (0: the BC-only control). Unchanged when
         ``q_normalize`` is 0 and ``actor_rl_weight`` 1."""
-        alpha, weight = self.options.q_normalize, self.options.actor_rl_weight
+        alpha = self.options.q_normalize
         if alpha:
             loss = loss * (alpha / q.detach().abs().mean().clamp_min(1e-6))
+        return self._rl_weighted(loss)
+
+    def _rl_weighted(self, loss: torch.Tensor) -> torch.Tensor:
+        """The actor's RL term times ``actor_rl_weight`` (0: the BC-only control arm)."""
+        weight = self.options.actor_rl_weight
         return loss if weight == 1 else loss * weight
 
     def deterministic_action(self, tensordict: TensorDictBase) -> torch.Tensor:

@@ -84,8 +84,7 @@ class IBRLLoss(BootstrapSelectionMixin, TD3Loss):
         reduction = self.options.actor_q_reduction
         if reduction == "first":
             loss, metadata = super().actor_loss(tensordict)
-            weight = self.options.actor_rl_weight
-            return (loss if weight == 1 else loss * weight), metadata
+            return self._rl_weighted(loss), metadata
         td = tensordict.select(*self.actor_network.in_keys, strict=False)
         with self.actor_network_params.to_module(self.actor_network, preserve_module_state=False):
             td = self.actor_network(td)
