@@ -27,7 +27,7 @@ demos:
 reference:
   checkpoint: null          # reference policy file (drlr ref train); null = train one at start
   cache_dir: null           # folder of trained references shared by runs: one of the same ref config, demos and seed is copied, not retrained (drlr.reference.cache)
-  eval_episodes: 5          # evaluate the reference alone before RL starts, logged as ref/* at step 0; 0 = off
+  eval_episodes: null       # episodes of the reference alone before RL starts, logged as ref/* at step 0; null = eval.episodes, 0 = off
 
 replay:
   capacity: null            # online replay size; null = env.task_defaults.replay_capacity, else 1e6

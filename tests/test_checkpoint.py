@@ -52,6 +52,15 @@ def test_missing_or_damaged_checkpoint_is_a_clear_error(tmp_path):
         load_state(ckpt)
 
 
+def test_a_run_without_checkpoints_says_it_was_trained_with_interval_0(tmp_path):
+    (tmp_path / "config.yaml").write_text("checkpoint:\n  interval: 0\n  keep: 2\n")
+    with pytest.raises(DrlrError, match=r"trained with checkpoint.interval=0, which writes none"):
+        latest_checkpoint(tmp_path)
+    (tmp_path / "config.yaml").write_text("checkpoint:\n  interval: 100\n")  # written elsewhere
+    with pytest.raises(DrlrError, match=r"pass a run dir written by `drlr train`$"):
+        latest_checkpoint(tmp_path)
+
+
 def test_rng_state_round_trip_through_a_safe_file(tmp_path):
     np.random.seed(5)
     np.random.standard_normal()  # leaves a cached Gaussian in NumPy's state

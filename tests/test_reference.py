@@ -292,6 +292,15 @@ def test_a_run_logs_its_reference_alone_at_step_0_and_not_on_resume(tmp_path, ca
     assert len(_csv_rows(scalars / "return.csv")) == 1  # not evaluated again on resume
 
 
+def test_the_reference_is_scored_over_eval_episodes_unless_told_otherwise():
+    from drlr.config import compose
+    from drlr.run.reference_eval import reference_eval_episodes
+
+    assert reference_eval_episodes(compose(["eval.episodes=20"])) == 20  # mu and pi alike
+    assert reference_eval_episodes(compose(["eval.episodes=20", "reference.eval_episodes=3"])) == 3
+    assert reference_eval_episodes(compose(["reference.eval_episodes=0"])) == 0  # off
+
+
 def test_task_defaults_fill_the_reference_keys_left_null():
     from drlr.config import compose
     from drlr.config.compose import plain

@@ -216,7 +216,7 @@ class DemosConfig(_Group):
 class ReferenceConfig(_Group):
     checkpoint: Str(nullable=True) = None
     cache_dir: Str(nullable=True) = None
-    eval_episodes: Count = None
+    eval_episodes: Int(0, nullable=True, what=" (0 = off; null = eval.episodes)") = None
 
 
 class ReplayConfig(_Group):

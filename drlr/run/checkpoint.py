@@ -199,6 +199,24 @@ def _older_checkpoints(root: Path, newer_than: str | None = None) -> list[Path]:
     return [p for p in found if newer_than is None or p.name != newer_than]
 
 
+def _no_checkpoints_hint(run_dir: Path) -> str:
+    """What to do about a run dir without checkpoints: a run trained with ``checkpoint.interval=0``
+    wrote none (its metrics are all there is); anything else is not a run dir."""
+    try:
+        import yaml
+
+        config = yaml.safe_load((run_dir / "config.yaml").read_text())
+        interval = config["checkpoint"]["interval"]
+    except (OSError, KeyError, TypeError, ValueError, yaml.YAMLError):
+        interval = None
+    if interval == 0:
+        return (
+            "this run was trained with checkpoint.interval=0, which writes none; train with "
+            "checkpoint.interval > 0 to evaluate or resume it later"
+        )
+    return "pass a run dir written by `drlr train`"
+
+
 def latest_checkpoint(path: str | os.PathLike) -> Path:
     """The newest complete checkpoint of a run dir (or the checkpoint folder itself, verified).
 
@@ -217,9 +235,7 @@ def latest_checkpoint(path: str | os.PathLike) -> Path:
     root = p / "checkpoints"
     latest = root / LATEST
     if not root.is_dir():
-        raise DrlrError(
-            f"{path}: no checkpoint found (no {root}); pass a run dir written by `drlr train`"
-        )
+        raise DrlrError(f"{path}: no checkpoint found (no {root}); {_no_checkpoints_hint(p)}")
     name = latest.read_text().strip() if latest.is_file() else None
     if name is not None and _CKPT_NAME.match(name):
         problem = checkpoint_problem(root / name)

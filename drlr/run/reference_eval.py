@@ -19,6 +19,13 @@ from drlr.run.evaluation import evaluate
 PREFIX = "ref/"
 
 
+def reference_eval_episodes(cfg) -> int:
+    """``reference.eval_episodes``, or ``eval.episodes`` when it is null (the default): mu alone is
+    scored over as many episodes as pi, so ``ref/*`` and ``eval/rl/*`` compare like for like."""
+    episodes = cfg.reference.get("eval_episodes")
+    return int(cfg.eval.episodes if episodes is None else episodes)
+
+
 def reference_metrics(
     reference: TensorDictModuleBase,
     env: EnvBase,

@@ -68,7 +68,7 @@ from drlr.run.interval_log import IntervalMeanTrainer
 from drlr.run.loggers import drop_scalars_after, make_logger
 from drlr.run.placement import cast_env, collector_devices, env_device, resolve_device
 from drlr.run.progress import make_progress
-from drlr.run.reference_eval import log_reference_at_start
+from drlr.run.reference_eval import log_reference_at_start, reference_eval_episodes
 from drlr.run.round_mean import RoundMean, RoundMeanLogHook
 from drlr.run.run_dirs import prepare_run_dir, remove_if_created, write_refused
 from drlr.run.run_lock import release_run_dir
@@ -160,7 +160,7 @@ class TrainingRun:
         )
         self._build_data()
         self._build_trainer()
-        episodes = int(cfg.reference.get("eval_episodes", 5))
+        episodes = reference_eval_episodes(cfg)
         on_termination = bool(cfg.env.get("success_on_termination", False))
         self.reference_eval = (
             {}
