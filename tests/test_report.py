@@ -519,3 +519,37 @@ def test_pairs_option_trims_the_probability_table_and_rejects_other_values(study
     (err,) = capsys.readouterr().err.strip().splitlines()
     assert "pairs='some'" in err and "all or one_change" in err
     assert not (tmp_path / "bad").exists()
+
+
+def test_budget_tables_read_each_run_at_each_budget_and_count_stopped_runs_below(tmp_path):
+    """budgets=[2000,4000]: every run read at its evaluation at or before each budget; a run
+    stopped at 3,000 frames counts at 2,000 and not at 4,000."""
+    from drlr.report.budgets import budget_lines, value_at
+
+    for seed, ret in zip((10, 11, 12), (10.0, 20.0, 30.0), strict=True):
+        make_run(tmp_path, f"drlr-{seed}", "drlr", seed, ret, [0.0, 0.2, 0.8, 1.0])
+    make_run(tmp_path, "ibrl-10", "ibrl", 10, 0.0, [0.0] * 4)
+    make_run(tmp_path, "ibrl-11", "ibrl", 11, 100.0, [0.0] * 4)
+    stopped = make_run(tmp_path, "ibrl-12", "ibrl", 12, 40.0, [0.0] * 4, complete=False)
+    for path in (stopped / "metrics" / "scalars").rglob("*.csv"):
+        path.write_text("\n".join(path.read_text().splitlines()[:3]) + "\n")
+    runs, _ = load_runs([tmp_path])
+    by_name = {(r.method.split()[0], r.seed): r for r in runs}
+    assert value_at(by_name["drlr", 10], "eval/rl/return", 2000) == 8.0  # rl_return - 2
+    assert value_at(by_name["drlr", 10], "eval/rl/return", 2500) == 8.0  # the one before
+    assert value_at(by_name["ibrl", 12], "eval/rl/return", 3000) == 39.0
+    assert value_at(by_name["ibrl", 12], "eval/rl/return", 4000) is None  # never trained 4,000
+    text = "\n".join(budget_lines(runs, [2000, 4000], {}, str))
+    rows = [line for line in text.splitlines() if line.startswith("| bucket_loading")]
+    ibrl = [r for r in rows if "| ibrl" in r and "vs" not in r]
+    assert [r.split(" | ")[2:4] for r in ibrl] == [["2,000", "3"], ["4,000", "2"]]
+    # P(drlr > ibrl) on pi's return at 2,000: drlr 8, 18, 28 against ibrl -2, 98, 38: 3 of 9 pairs
+    pair = next(r for r in rows if " vs ibrl" in r and "| rl |" in r)
+    assert pair.split(" | ")[3].startswith("0.33 [") and "(3 vs 3)" in pair
+    assert pair.split(" | ")[4].startswith("0.50 [") and "(3 vs 2)" in pair  # 10,20,30 vs 0,100
+
+
+def test_budgets_must_be_frame_counts(tmp_path, capsys):
+    make_run(tmp_path, "drlr-10", "drlr", 10, 1.0, [0.0] * 4)
+    assert main(["report", str(tmp_path), "budgets=[30000,abc]"]) == 2
+    assert "budgets=[30000, 'abc']: use a list of positive frame counts" in capsys.readouterr().err

@@ -1,5 +1,5 @@
 """``drlr report <sweep or run dirs>... [out=<dir>] [threshold=0.8] [export=false] [pairs=all]
-[facet=<key>]``.
+[facet=<key>] [budgets=[<frames>,...]]``.
 
 Aggregates runs over seeds (statistics: :mod:`drlr.report.stats`) and writes into ``out``:
 
@@ -12,6 +12,8 @@ Aggregates runs over seeds (statistics: :mod:`drlr.report.stats`) and writes int
 - the PNG figures of :mod:`drlr.report.figures`, and with ``facet=<key>`` (``demos.path``) the
   curves and diagnostics once per value of that key of the method labels
   (:mod:`drlr.report.facets`);
+- with ``budgets=[30000,60000,100000]``, the return and success tables and P(X > Y) at each of
+  those budgets, partial runs counted up to the frames they trained (:mod:`drlr.report.budgets`);
 - with ``export=true``, ``runs/<task>-<method>-s<seed>/``: each run's small files (config,
   labels, scalar CSVs; no checkpoints or replay), which ``drlr report <out>/runs`` reads again.
 """
@@ -27,6 +29,7 @@ import numpy as np
 
 from drlr import DrlrError
 from drlr.files.paths import safe_name
+from drlr.report.budgets import budget_lines, check_budgets
 from drlr.report.deployed import LAST, deployed_table, last_mean
 from drlr.report.facets import check_facet, facet_figures, facet_lines
 from drlr.report.figures import diagnostics, learning_curves, sample_efficiency, short_names
@@ -61,6 +64,7 @@ DEFAULTS: dict[str, Any] = {
     "export": False,
     "pairs": "all",
     "facet": None,
+    "budgets": None,
 }
 
 
@@ -285,12 +289,15 @@ def write_report(
     export: bool = False,
     pairs: str = "all",
     facet: str | None = None,
+    budgets: Sequence[int] = (),
 ) -> Path:
     """Read ``paths``, write ``report.md``, ``summary.csv`` and the figures into ``out``;
     ``pairs``: which pairs of methods the probability table compares (:mod:`drlr.report.pairs`);
     ``facet``: a key of the method labels to draw the figures once per value of
-    (:mod:`drlr.report.facets`)."""
+    (:mod:`drlr.report.facets`); ``budgets``: frame counts to tabulate every run at
+    (:mod:`drlr.report.budgets`)."""
     check_pairs(pairs)
+    budgets = check_budgets(list(budgets))
     runs, pending = load_runs(paths)
     complete = [r for r in runs if r.complete]
     if not complete:
@@ -343,6 +350,7 @@ def write_report(
         "",
         *final_table(groups, "return", published=True),
         "",
+        *budget_lines(runs, budgets, PUBLISHED, _fmt, pairs, _method_name),
         "## Final evaluation success",
         "",
         *final_table(groups, "success", published=False),
@@ -453,5 +461,11 @@ def report_command(args: Sequence[str]) -> Path:
         raise DrlrError(f"threshold={threshold!r}: use a number, e.g. threshold=0.8")
     out = Path(opts["out"] or Path(paths[0]) / "report")
     return write_report(
-        paths, out, float(threshold), bool(opts["export"]), opts["pairs"], opts["facet"]
+        paths,
+        out,
+        float(threshold),
+        bool(opts["export"]),
+        opts["pairs"],
+        opts["facet"],
+        check_budgets(opts["budgets"]),
     )
