@@ -83,8 +83,8 @@ class IBRLLoss(BootstrapSelectionMixin, TD3Loss):
             return zero.mean(), {"state_action_value_actor": zero}
         reduction = self.options.actor_q_reduction
         if reduction == "first":
-            loss, metadata = super().actor_loss(tensordict)
-            return self._rl_weighted(loss), metadata
+            loss, metadata = super().actor_loss(tensordict)  # the mean of -Q_1 over the rows
+            return self._normalized(loss, metadata["state_action_value_actor"][0]), metadata
         td = tensordict.select(*self.actor_network.in_keys, strict=False)
         with self.actor_network_params.to_module(self.actor_network, preserve_module_state=False):
             td = self.actor_network(td)

@@ -199,3 +199,18 @@ def test_ibrl_selects_with_one_pair_and_evaluates_with_a_fresh_pair():
         torch.testing.assert_close(meta["target_value"], expected)
         differs += int(not torch.allclose(expected, same_pair))
     assert differs >= 5  # the fresh pair changes the target: the test tells the two rules apart
+
+
+@pytest.mark.parametrize("reduction", ["first", "min", "mean"])
+def test_q_normalize_scales_every_actor_q_reduction(reduction):
+    """TD3+BC's lambda = alpha / mean|Q| multiplies the actor's RL term whichever critic reduction
+    the actor reads, TD3's first critic included (scaled by that critic's own mean |Q|)."""
+    heads = [([1.0, 0.0], float(v), 0.0) for v in (1.0, 2.0, 3.0)]
+    plain, td = make("ibrl", heads=heads, actor_q_reduction=reduction), batch()
+    scaled = make("ibrl", heads=heads, actor_q_reduction=reduction, q_normalize=2.5)
+    base, meta = plain.actor_loss(td.clone())
+    out, _ = scaled.actor_loss(td.clone())
+    q = meta["state_action_value_actor"]
+    q_red = {"first": q[0], "min": q.min(0)[0], "mean": q.mean(0)}[reduction]
+    torch.testing.assert_close(out, base * 2.5 / q_red.abs().mean())
+    assert not torch.allclose(out, base)
