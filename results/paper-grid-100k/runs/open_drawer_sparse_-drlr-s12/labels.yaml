@@ -1,0 +1,4 @@
+task: open_drawer (sparse)
+method: drlr
+seed: 12
+complete: true
