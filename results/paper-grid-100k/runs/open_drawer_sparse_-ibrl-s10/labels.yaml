@@ -1,4 +1,4 @@
 task: open_drawer (sparse)
 method: ibrl
 seed: 10
-complete: false
+complete: true
