@@ -24,10 +24,11 @@ POLICIES = ("rl", "hybrid")
 
 
 def check_budgets(budgets: object) -> list[int]:
-    """``budgets=`` as a sorted list of positive frame counts (None or [] = no budget tables)."""
+    """``budgets=`` (a list or tuple, or one number) as a sorted list of positive frame counts
+    (None or empty = no budget tables)."""
     if budgets is None:
         return []
-    values = budgets if isinstance(budgets, list) else [budgets]
+    values = list(budgets) if isinstance(budgets, (list, tuple)) else [budgets]
     if not all(isinstance(b, int) and not isinstance(b, bool) and b > 0 for b in values):
         raise DrlrError(
             f"budgets={budgets!r}: use a list of positive frame counts, e.g. budgets=[30000,60000]"

@@ -289,7 +289,7 @@ def write_report(
     export: bool = False,
     pairs: str = "all",
     facet: str | None = None,
-    budgets: Sequence[int] = (),
+    budgets: Sequence[int] | None = None,
 ) -> Path:
     """Read ``paths``, write ``report.md``, ``summary.csv`` and the figures into ``out``;
     ``pairs``: which pairs of methods the probability table compares (:mod:`drlr.report.pairs`);
@@ -297,7 +297,7 @@ def write_report(
     (:mod:`drlr.report.facets`); ``budgets``: frame counts to tabulate every run at
     (:mod:`drlr.report.budgets`)."""
     check_pairs(pairs)
-    budgets = check_budgets(list(budgets))
+    budgets = check_budgets(budgets)
     runs, pending = load_runs(paths)
     complete = [r for r in runs if r.complete]
     if not complete:
@@ -467,5 +467,5 @@ def report_command(args: Sequence[str]) -> Path:
         bool(opts["export"]),
         opts["pairs"],
         opts["facet"],
-        check_budgets(opts["budgets"]),
+        opts["budgets"],
     )

@@ -202,12 +202,12 @@ def _older_checkpoints(root: Path, newer_than: str | None = None) -> list[Path]:
 def _no_checkpoints_hint(run_dir: Path) -> str:
     """What to do about a run dir without checkpoints: a run trained with ``checkpoint.interval=0``
     wrote none (its metrics are all there is); anything else is not a run dir."""
-    try:
-        import yaml
+    from drlr.files.yaml_files import read_yaml
 
-        config = yaml.safe_load((run_dir / "config.yaml").read_text())
+    try:
+        config = read_yaml(run_dir / "config.yaml", dict, "a run's config", "")
         interval = config["checkpoint"]["interval"]
-    except (OSError, KeyError, TypeError, ValueError, yaml.YAMLError):
+    except (DrlrError, KeyError, TypeError):
         interval = None
     if interval == 0:
         return (
